@@ -14,6 +14,8 @@
 //! - [`camera`]: pinhole intrinsics with Brown–Conrady distortion.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
+//! - [`hand`]: the DLR/HIT II hand model, its collision boxes, pads (F_τ) and
+//!   the reach-to-grasp trajectory τ.
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -24,6 +26,7 @@
 
 pub mod camera;
 pub mod depth;
+pub mod hand;
 pub mod math;
 pub mod rng;
 pub mod surface;
