@@ -5,9 +5,38 @@
 //! and the console, and the drivers for the PrimeSense Carmine 1.09 and the
 //! DLR/HIT II hand. `#![no_std]`; transports that need an operating system sit
 //! behind cargo features.
+//!
+//! | trait | module | kind enum |
+//! |---|---|---|
+//! | [`camera::DepthCamera`] | [`camera`] | [`camera::ErrorKind`] |
+//! | [`arm::Arm`] | [`arm`] | [`arm::ErrorKind`] |
+//! | [`hand::Hand`] | [`hand`] | [`hand::ErrorKind`] |
+//! | [`time::Clock`] | [`time`] | [`time::ErrorKind`] |
+//! | [`console::Console`] (embedded-io) | [`console`] | `embedded_io::ErrorKind` |
+//!
+//! Each device module has an `ErrorType` trait (the driver's associated
+//! `Error`) and an `Error` trait with `kind()`; the kind enum is itself an
+//! error type, so a simple implementation can use it directly. Every trait is
+//! implemented for `&mut T`.
+//!
+//! Features: `std` (host clock, UDP transport of the hand), `usb` (the
+//! Carmine's libusb transport, implies `std`).
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+#![cfg_attr(
+    not(test),
+    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+)]
 
-#[cfg(feature = "std")]
+#[cfg(any(feature = "std", test))]
 extern crate std;
+
+#[macro_use]
+mod error;
+
+pub mod arm;
+pub mod camera;
+pub mod console;
+pub mod hand;
+pub mod time;
