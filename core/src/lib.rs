@@ -12,6 +12,9 @@
 //! - [`math`]: the scalar and geometry types shared by every module.
 //! - [`rng`]: the seeded PRNG every random draw comes from.
 //! - [`camera`]: pinhole intrinsics with Brown–Conrady distortion.
+//! - [`clock`]: the caller-supplied notion of time.
+//! - [`controller`]: the phase state machine of Algorithm 5 (sans-IO).
+//! - [`console`]: the operator's line protocol, parsed and answered without a heap.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
 #![no_std]
@@ -23,6 +26,9 @@
 )]
 
 pub mod camera;
+pub mod clock;
+pub mod console;
+pub mod controller;
 pub mod depth;
 pub mod math;
 pub mod rng;

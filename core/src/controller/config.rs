@@ -1,0 +1,134 @@
+//! Controller configuration: the thresholds α and β, the view limits and the
+//! view-selection strategy. None of these are constants of the method.
+
+use core::time::Duration;
+
+/// How views are chosen.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub enum Strategy {
+    /// The paper's method: contact-based views when a grasp is known (Eq 6),
+    /// information gain otherwise (Eq 14), then safety views (Eq 17).
+    Nbv,
+    /// The paper's baseline: every selection (Alg 2 and Alg 4) replaced by a
+    /// uniform draw from Ξ − V. With a budget, phase 1 takes at least
+    /// `phase1` views and phase 2 exactly `phase2` (the numbers the nbv
+    /// strategy used on the same trial); without one, the nbv stop rules apply.
+    Random {
+        /// Optional per-phase view budget.
+        budget: Option<ViewBudget>,
+    },
+    /// Full reconstruction: a fixed spread of `views` views, then grasp; no
+    /// safety phase (Kopicki et al. used 7).
+    Full {
+        /// Number of views before planning.
+        views: u8,
+    },
+    /// One view (head(Ξ)), then grasp; no safety phase.
+    Single,
+}
+
+impl Strategy {
+    /// Name used on the command line.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Strategy::Nbv => "nbv",
+            Strategy::Random { .. } => "random",
+            Strategy::Full { .. } => "full",
+            Strategy::Single => "single",
+        }
+    }
+}
+
+/// Views per phase, for the random baseline.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct ViewBudget {
+    /// Phase-1 views (Algorithm 1), over the whole trial.
+    pub phase1: u8,
+    /// Phase-2 (safety) views, over the whole trial.
+    pub phase2: u8,
+}
+
+/// Controller configuration.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Config {
+    /// α: a trajectory executes only when p_collision < α.
+    pub alpha: f32,
+    /// β: safety exploration stops when the chosen view's u2 ≤ β.
+    pub beta: f32,
+    /// CHECKSTOP's minimum number of views before a grasp may be fixed (2).
+    pub min_views: u8,
+    /// CHECKSTOP's view limit: phase 1 stops at |V| ≥ this (7).
+    pub max_views: u8,
+    /// Upper bound on safety views per safety phase (a guard; the paper's stop
+    /// rule is β).
+    pub max_safety_views: u8,
+    /// Upper bound on reject cycles before the trial fails.
+    pub max_rejections: u8,
+    /// The view-selection strategy.
+    pub strategy: Strategy,
+    /// Retries of a failed or timed-out camera capture or arm move.
+    pub device_retries: u8,
+    /// Deadline for the arm to reach a view.
+    pub move_timeout: Duration,
+    /// Deadline for a frame after a capture command.
+    pub capture_timeout: Duration,
+    /// Deadline for a trajectory to finish.
+    pub execute_timeout: Duration,
+}
+
+impl Default for Config {
+    fn default() -> Self {
+        Config {
+            alpha: 0.1,
+            beta: 0.05,
+            min_views: 2,
+            max_views: 7,
+            max_safety_views: 8,
+            max_rejections: 4,
+            strategy: Strategy::Nbv,
+            device_retries: 2,
+            move_timeout: Duration::from_secs(20),
+            capture_timeout: Duration::from_secs(2),
+            execute_timeout: Duration::from_secs(60),
+        }
+    }
+}
+
+/// Rejected configuration values.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ConfigError {
+    /// α must lie in (0, 1].
+    Alpha,
+    /// β must be finite and non-negative.
+    Beta,
+    /// The view limits are inconsistent (need 1 ≤ min_views ≤ max_views).
+    ViewLimits,
+}
+
+impl core::fmt::Display for ConfigError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            ConfigError::Alpha => f.write_str("alpha must be in (0, 1]"),
+            ConfigError::Beta => f.write_str("beta must be finite and >= 0"),
+            ConfigError::ViewLimits => f.write_str("need 1 <= min-views <= max-views"),
+        }
+    }
+}
+
+impl core::error::Error for ConfigError {}
+
+impl Config {
+    /// Checks every field.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        if !(self.alpha > 0.0 && self.alpha <= 1.0) {
+            return Err(ConfigError::Alpha);
+        }
+        if !(self.beta >= 0.0 && self.beta.is_finite()) {
+            return Err(ConfigError::Beta);
+        }
+        if self.min_views == 0 || self.min_views > self.max_views {
+            return Err(ConfigError::ViewLimits);
+        }
+        Ok(())
+    }
+}
