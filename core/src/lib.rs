@@ -17,6 +17,8 @@
 //! - [`console`]: the operator's line protocol, parsed and answered without a heap.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
+//! - [`grasp`]: the one-shot dexterous grasp planner (findGrasp(Γ, G)): learning
+//!   from one demonstration, query densities, annealing, contacts C.
 //! - [`hand`]: the DLR/HIT II hand model, its collision boxes, pads (F_τ) and
 //!   the reach-to-grasp trajectory τ.
 #![no_std]
@@ -32,6 +34,7 @@ pub mod clock;
 pub mod console;
 pub mod controller;
 pub mod depth;
+pub mod grasp;
 pub mod hand;
 pub mod math;
 pub mod rng;

@@ -7,3 +7,7 @@
 //! trial's seed.
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+
+pub mod demo;
+pub mod grasp_lp;
+pub mod judge;

@@ -1,0 +1,43 @@
+//! The one-shot dexterous grasp planner: the paper's `findGrasp(Γ, G)` after
+//! Kopicki, Detry, Adjigble, Stolkin, Leonardis and Wyatt, "One-shot learning
+//! and generation of dexterous grasps for novel objects" (IJRR 2015).
+//!
+//! - [`demo`]: the demonstration file format (`.ggd`, postcard, versioned,
+//!   checksummed).
+//! - [`model`]: learning a grasp type from one demonstration — contact model per
+//!   link, configuration model ([`GraspModel`]).
+//! - [`query`]: query densities Q_L on a new cloud.
+//! - [`planner`]: generation by simulated annealing on the product of experts,
+//!   two-stage, ranked candidates ([`Planner::plan`]).
+//! - [`contacts`]: the chosen grasp's contacts C, τ and F_τ
+//!   ([`Planner::describe`]).
+//! - [`grid`]: the fixed-capacity spatial grid the planner queries.
+//! - [`synthetic`]: analytic surface clouds (box, cylinder, sphere) for
+//!   demonstrations and tests.
+//!
+//! # Use
+//!
+//! ```ignore
+//! let demo = Demonstration::parse(bytes)?;
+//! let model: GraspModel = GraspModel::learn(&demo, &LearnConfig::default())?;
+//! let mut ws = PlannerWorkspace::new(&mut cloud_entries, &mut query_kernels, &mut query_entries, &mut stage1);
+//! let stats = Planner::default().plan(&model, &cloud, &mut ws, &mut out, &mut rng)?;
+//! let best: GraspPlan = planner.describe(&model, &cloud, &out[0], &ContactConfig::default())?;
+//! ```
+
+pub mod contacts;
+pub mod demo;
+pub mod grid;
+pub mod model;
+pub mod planner;
+pub mod query;
+pub mod synthetic;
+
+pub use contacts::{CONTACT_CAPACITY, Contact, ContactConfig, GraspPlan};
+pub use demo::{DemoError, DemoHeader, Demonstration, GraspType};
+pub use model::{ContactKernel, ContactModel, ConfigModel, GraspModel, LearnConfig, LearnError, point_frame};
+pub use planner::{Candidate, GraspError, PlanStats, Planner, PlannerConfig, PlannerWorkspace, Plane};
+pub use query::{QueryConfig, QueryDensity, QueryKernel};
+
+#[cfg(test)]
+mod tests;

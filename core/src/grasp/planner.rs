@@ -1,0 +1,638 @@
+//! Grasp generation on a new cloud: the paper's `findGrasp(Γ, G)` after
+//! Kopicki et al. (IJRR 2015, §5.2–5.3).
+//!
+//! 1. A query density Q_L per involved link ([`super::query`]).
+//! 2. Each candidate starts from a link pose drawn from one Q_L and a
+//!    configuration drawn from the configuration model; the hand pose follows by
+//!    kinematics, `world_from_hand = world_from_link ∘ hand_from_link(q)⁻¹`.
+//! 3. Simulated annealing on the product of experts, in log form
+//!    `E = Σ_L ln Q_L(pose_L) + ln C(q) − collision`, where C is the
+//!    configuration model and the collision expert counts cloud points inside
+//!    the hand's boxes (and boxes under the table plane). Two stages, as in
+//!    Kopicki's planner: a cheap pass without the cloud-collision expert on many
+//!    candidates, then the full pass on the best tenth.
+//! 4. Ranking by the final E, minus a penalty for cloud points the hand sweeps
+//!    on its approach along τ. Candidates that penetrate the cloud, dip under
+//!    the table, or touch the cloud with fewer than half their involved links
+//!    are dropped: an empty result (no grasp) is a normal outcome.
+//!
+//! Every random draw comes from the [`Prng`] passed in; each candidate uses its
+//! own derived stream, so results do not depend on evaluation order.
+
+use super::grid::SortedGrid;
+use super::model::GraspModel;
+use super::query::{QueryConfig, QueryDensity, QueryKernel};
+use crate::hand::{HAND_BOXES, HandConfig, HandModel, LINK_BOXES, LINKS, LinkId, Trajectory, Waypoint};
+use crate::math::{Aabb, Pose, Rot3, Vec3, is_finite3};
+use crate::rng::Prng;
+use crate::surface::SurfacePoint;
+
+/// Errors of planning (running out of storage; no grasp is not an error).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GraspError {
+    /// The cloud has more points than the workspace can index.
+    CloudTooLarge,
+    /// A fixed-capacity output is full.
+    Capacity,
+    /// The candidate or configuration is not finite.
+    NonFinite,
+}
+
+impl core::fmt::Display for GraspError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            GraspError::CloudTooLarge => "cloud larger than the planner workspace",
+            GraspError::Capacity => "capacity exhausted",
+            GraspError::NonFinite => "non-finite grasp",
+        })
+    }
+}
+
+impl core::error::Error for GraspError {}
+
+/// A horizontal support plane `{x : normal·x = offset}`; the hand must stay on
+/// the side `normal·x ≥ offset`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Plane {
+    /// Unit normal pointing into the free half-space.
+    pub normal: Vec3,
+    /// Offset along the normal, m.
+    pub offset: f32,
+}
+
+/// Planner parameters.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlannerConfig {
+    /// Query-density bandwidths.
+    pub query: QueryConfig,
+    /// Query kernels drawn per involved link (bounded by the workspace).
+    pub query_samples: usize,
+    /// Stage-one candidates; 0 means ten times the output capacity.
+    pub stage1_candidates: usize,
+    /// Annealing steps per candidate in stage one.
+    pub stage1_steps: usize,
+    /// Annealing steps per candidate in stage two.
+    pub stage2_steps: usize,
+    /// Configuration-model bandwidth, rad.
+    pub sigma_config: f32,
+    /// Cloud points closer than this to a box face do not count as inside, m.
+    pub collision_margin: f32,
+    /// Energy per cloud point inside the hand.
+    pub collision_weight: f32,
+    /// Energy per hand box under the table.
+    pub table_weight: f32,
+    /// Energy per cloud point swept by the hand on its approach.
+    pub approach_weight: f32,
+    /// Candidates with more penetrating points than this are dropped.
+    pub max_penetrations: u16,
+    /// The support plane (the table), if known.
+    pub table: Option<Plane>,
+    /// Clearance kept above the table, m.
+    pub table_margin: f32,
+    /// Floor of each link's contact density (keeps logs finite).
+    pub density_floor: f32,
+    /// A link touches the cloud when its pad is this close to a point, m.
+    pub touch_distance: f32,
+    /// Pre-grasp back-off along the approach, m.
+    pub backoff: f32,
+    /// Approach steps of τ.
+    pub approach_steps: usize,
+    /// Closure steps of τ.
+    pub closure_steps: usize,
+    /// Cell size of the cloud grid, m.
+    pub grid_cell: f32,
+}
+
+impl Default for PlannerConfig {
+    fn default() -> Self {
+        PlannerConfig {
+            query: QueryConfig::default(),
+            query_samples: 1024,
+            stage1_candidates: 0,
+            stage1_steps: 24,
+            stage2_steps: 24,
+            sigma_config: 0.12,
+            collision_margin: 0.002,
+            collision_weight: 0.5,
+            table_weight: 4.0,
+            approach_weight: 0.25,
+            max_penetrations: 2,
+            table: None,
+            table_margin: 0.003,
+            density_floor: 1e-6,
+            touch_distance: 0.01,
+            backoff: crate::hand::trajectory::DEFAULT_BACKOFF,
+            approach_steps: crate::hand::trajectory::DEFAULT_APPROACH_STEPS,
+            closure_steps: crate::hand::trajectory::DEFAULT_CLOSURE_STEPS,
+            grid_cell: 0.015,
+        }
+    }
+}
+
+/// A ranked grasp candidate.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct Candidate {
+    /// Hand pose at the grasp.
+    pub world_from_hand: Pose,
+    /// Joint configuration at the grasp.
+    pub config: HandConfig,
+    /// Ranking score (higher is better): E minus the approach penalty.
+    pub score: f32,
+    /// Σ_L ln Q_L over involved links.
+    pub contact: f32,
+    /// ln C(q) (up to a constant).
+    pub config_ll: f32,
+    /// Cloud points inside the hand at the grasp.
+    pub penetrations: u16,
+    /// Cloud points swept on the approach (before the closure).
+    pub approach_hits: u16,
+    /// Hand boxes under the table at the grasp or on the approach.
+    pub table_hits: u16,
+    /// Involved links whose pad touches the cloud.
+    pub touching: u8,
+    /// Index of the candidate in stage one (tie-breaker, provenance).
+    pub origin: u32,
+}
+
+impl Candidate {
+    /// A zero candidate, to fill caller-owned storage.
+    pub const ZERO: Candidate = Candidate {
+        world_from_hand: Pose::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.0),
+            Rot3::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0)),
+        ),
+        config: HandConfig::OPEN,
+        score: f32::NEG_INFINITY,
+        contact: 0.0,
+        config_ll: 0.0,
+        penetrations: 0,
+        approach_hits: 0,
+        table_hits: 0,
+        touching: 0,
+        origin: 0,
+    };
+
+    /// The grasp as a waypoint.
+    pub fn waypoint(&self) -> Waypoint {
+        Waypoint {
+            world_from_hand: self.world_from_hand,
+            config: self.config,
+        }
+    }
+}
+
+/// Caller-owned storage of the planner.
+///
+/// - `cloud_entries`: one entry per cloud point (its length bounds |Γ|);
+/// - `query_kernels`, `query_entries`: [`LINKS`] equal chunks, one query
+///   density per link (chunk length = kernels per link);
+/// - `stage1`: stage-one candidates (its length bounds their number).
+#[derive(Debug)]
+pub struct PlannerWorkspace<'a> {
+    cloud: SortedGrid<'a>,
+    query: [QueryDensity<'a>; LINKS],
+    stage1: &'a mut [Candidate],
+}
+
+impl<'a> PlannerWorkspace<'a> {
+    /// A workspace over the given buffers (see the type's doc).
+    pub fn new(
+        cloud_entries: &'a mut [(u32, u32)],
+        query_kernels: &'a mut [QueryKernel],
+        query_entries: &'a mut [(u32, u32)],
+        stage1: &'a mut [Candidate],
+    ) -> Self {
+        let per = (query_kernels.len() / LINKS).min(query_entries.len() / LINKS);
+        let mut ks = query_kernels.chunks_mut(per.max(1));
+        let mut es = query_entries.chunks_mut(per.max(1));
+        let query = core::array::from_fn(|_| {
+            let k: &'a mut [QueryKernel] = if per > 0 { ks.next().unwrap_or(&mut []) } else { &mut [] };
+            let e: &'a mut [(u32, u32)] = if per > 0 { es.next().unwrap_or(&mut []) } else { &mut [] };
+            QueryDensity::new(k, e)
+        });
+        PlannerWorkspace {
+            cloud: SortedGrid::new(cloud_entries),
+            query,
+            stage1,
+        }
+    }
+
+    /// The query density of `link` from the last plan.
+    pub fn query(&self, link: LinkId) -> Option<&QueryDensity<'a>> {
+        self.query.get(link.index())
+    }
+}
+
+/// What a plan did.
+#[derive(Clone, Copy, Debug, Default, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct PlanStats {
+    /// Ranked candidates written to the output.
+    pub candidates: usize,
+    /// Candidates run through stage one.
+    pub stage1: usize,
+    /// Candidates run through stage two.
+    pub stage2: usize,
+    /// Candidates dropped as invalid after stage two.
+    pub rejected: usize,
+    /// Energy evaluations.
+    pub evaluations: usize,
+}
+
+/// The grasp planner: the hand model and the parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Default)]
+pub struct Planner {
+    /// The hand.
+    pub hand: HandModel,
+    /// Parameters.
+    pub cfg: PlannerConfig,
+}
+
+#[derive(Clone, Copy, Debug, Default)]
+struct Energy {
+    total: f32,
+    contact: f32,
+    config: f32,
+    penetrations: u16,
+    table: u16,
+}
+
+impl Planner {
+    /// A planner with the DLR/HIT II and the given parameters.
+    pub fn new(cfg: PlannerConfig) -> Planner {
+        Planner {
+            hand: HandModel::dlr_hit_ii(),
+            cfg,
+        }
+    }
+
+    /// Plans grasps of the learned type `model` on `cloud`, writing up to
+    /// `out.len()` ranked candidates (best first) and returning how many.
+    ///
+    /// Stage one runs `cfg.stage1_candidates` candidates (default ten times
+    /// `out.len()`, bounded by the workspace), stage two the best tenth of them
+    /// (at least `out.len()`, if there are that many). Zero candidates is a
+    /// normal outcome (empty cloud, nothing graspable). Errors only when the
+    /// cloud does not fit the workspace.
+    pub fn plan<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        cloud: &[SurfacePoint],
+        ws: &mut PlannerWorkspace<'_>,
+        out: &mut [Candidate],
+        rng: &mut Prng,
+    ) -> Result<PlanStats, GraspError> {
+        let mut stats = PlanStats::default();
+        if cloud.len() > ws.cloud.capacity() || cloud.len() > u32::MAX as usize {
+            return Err(GraspError::CloudTooLarge);
+        }
+        let seed = rng.next_u64();
+        ws.cloud.rebuild(cloud.iter().map(|p| p.p), self.cfg.grid_cell);
+        let mut any = false;
+        for l in 0..LINKS {
+            if model.involved[l] {
+                let mut r = Prng::derive(seed, &[1, l as u64]);
+                let n = ws.query[l].build(&model.contacts[l], cloud, self.cfg.query_samples, &self.cfg.query, &mut r);
+                any |= n > 0;
+            } else {
+                ws.query[l].clear();
+            }
+        }
+        if !any || out.is_empty() {
+            return Ok(stats);
+        }
+        let seeds: heapless::Vec<usize, LINKS> = (0..LINKS)
+            .filter(|&l| model.involved[l] && !ws.query[l].is_empty())
+            .collect();
+        // Stage one: many candidates, no cloud collisions.
+        let n1 = if self.cfg.stage1_candidates == 0 {
+            out.len().saturating_mul(10)
+        } else {
+            self.cfg.stage1_candidates
+        }
+        .min(ws.stage1.len());
+        let mut filled = 0;
+        for i in 0..n1 {
+            let mut r = Prng::derive(seed, &[2, i as u64]);
+            let Some(&link) = seeds.get(r.below(seeds.len() as u32) as usize) else {
+                continue;
+            };
+            let Some(k) = ws.query[link].sample(&mut r) else {
+                continue;
+            };
+            let world_from_link = Pose::from_parts(k.pos.into(), k.rot);
+            let u = 0.55 + 0.6 * r.next_f32();
+            let mut q = model.config.at(u / (1.0 + 0.15));
+            for f in q.q.iter_mut() {
+                for v in f.iter_mut().skip(1) {
+                    *v += r.gaussian(0.0, 0.05);
+                }
+            }
+            let q = q.clamped();
+            let hand_from_link = self.hand.link_pose(&q, LinkId(link as u8));
+            let pose = world_from_link * hand_from_link.inverse();
+            let (pose, q, e) = self.anneal(model, ws, cloud, pose, q, false, self.cfg.stage1_steps, &mut r, &mut stats);
+            if let Some(slot) = ws.stage1.get_mut(filled) {
+                *slot = Candidate {
+                    world_from_hand: pose,
+                    config: q,
+                    score: e.total,
+                    contact: e.contact,
+                    config_ll: e.config,
+                    penetrations: 0,
+                    approach_hits: 0,
+                    table_hits: e.table,
+                    touching: 0,
+                    origin: i as u32,
+                };
+                filled += 1;
+            }
+        }
+        stats.stage1 = filled;
+        let cands = &mut ws.stage1[..filled];
+        sort_candidates(cands);
+        // Stage two: the best tenth (at least the output size), with collisions.
+        let n2 = (filled / 10).max(out.len()).min(filled);
+        stats.stage2 = n2;
+        for i in 0..n2 {
+            let c = ws.stage1[i];
+            let mut r = Prng::derive(seed, &[3, c.origin as u64]);
+            let (pose, q, e) = self.anneal(model, ws, cloud, c.world_from_hand, c.config, true, self.cfg.stage2_steps, &mut r, &mut stats);
+            let (approach_hits, approach_table) = self.approach_hits(model, ws, cloud, &pose, &q);
+            let touching = self.touching(model, ws, cloud, &pose, &q);
+            ws.stage1[i] = Candidate {
+                world_from_hand: pose,
+                config: q,
+                score: e.total - self.cfg.approach_weight * approach_hits as f32 - self.cfg.table_weight * approach_table as f32,
+                contact: e.contact,
+                config_ll: e.config,
+                penetrations: e.penetrations,
+                approach_hits,
+                table_hits: e.table + approach_table,
+                touching,
+                origin: c.origin,
+            };
+        }
+        let n_involved = model.involved.iter().filter(|&&b| b).count() as u8;
+        let need = n_involved.div_ceil(2).max(2).min(n_involved);
+        let mut kept = 0;
+        for i in 0..n2 {
+            let c = ws.stage1[i];
+            let valid = c.penetrations <= self.cfg.max_penetrations
+                && c.table_hits == 0
+                && c.touching >= need
+                && c.score.is_finite()
+                && crate::math::pose_is_finite(&c.world_from_hand);
+            if valid {
+                ws.stage1[kept] = c;
+                kept += 1;
+            } else {
+                stats.rejected += 1;
+            }
+        }
+        let ranked = &mut ws.stage1[..kept];
+        sort_candidates(ranked);
+        let n = kept.min(out.len());
+        out[..n].copy_from_slice(&ranked[..n]);
+        stats.candidates = n;
+        Ok(stats)
+    }
+
+    /// The log-likelihood experts at a hand state.
+    fn energy<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+        collisions: bool,
+    ) -> Energy {
+        let links = self.hand.link_poses(q);
+        let mut contact = 0.0;
+        for l in 0..LINKS {
+            if model.involved[l] {
+                let w = pose * links[l];
+                let d = ws.query[l].density(&w, &self.cfg.query);
+                contact += libm::logf(d + self.cfg.density_floor);
+            }
+        }
+        let sc = self.cfg.sigma_config;
+        let config = -model.config.min_distance2(q) / (2.0 * sc * sc);
+        let boxes = self.boxes_from_links(pose, &links);
+        let table = self.table_hits(&boxes);
+        let penetrations = if collisions { self.penetrations(ws, cloud, &boxes, u16::MAX) } else { 0 };
+        let total = contact + config
+            - self.cfg.table_weight * table as f32
+            - self.cfg.collision_weight * penetrations as f32;
+        Energy {
+            total,
+            contact,
+            config,
+            penetrations,
+            table,
+        }
+    }
+
+    fn boxes_from_links(&self, pose: &Pose, links: &[Pose; LINKS]) -> [crate::hand::Obb; HAND_BOXES] {
+        core::array::from_fn(|i| {
+            let b = &LINK_BOXES[i];
+            crate::hand::Obb::from_frame(&(pose * links[b.link.index()]), b.center, b.half)
+        })
+    }
+
+    fn table_hits(&self, boxes: &[crate::hand::Obb; HAND_BOXES]) -> u16 {
+        match &self.cfg.table {
+            None => 0,
+            Some(t) => boxes
+                .iter()
+                .filter(|b| b.below_plane(&t.normal, t.offset + self.cfg.table_margin, 0.0))
+                .count() as u16,
+        }
+    }
+
+    /// Cloud points strictly inside the boxes (by more than the margin), up to
+    /// `cap`.
+    fn penetrations(&self, ws: &PlannerWorkspace<'_>, cloud: &[SurfacePoint], boxes: &[crate::hand::Obb], cap: u16) -> u16 {
+        let mut n: u32 = 0;
+        let bounds = ws.cloud.bounds();
+        for b in boxes {
+            let a = b.aabb();
+            if a.min.x > bounds.max.x
+                || a.min.y > bounds.max.y
+                || a.min.z > bounds.max.z
+                || a.max.x < bounds.min.x
+                || a.max.y < bounds.min.y
+                || a.max.z < bounds.min.z
+            {
+                continue;
+            }
+            ws.cloud.for_each_in(&a, |i| {
+                if let Some(p) = cloud.get(i as usize) {
+                    if b.contains_with_margin(&p.p, self.cfg.collision_margin) {
+                        n += 1;
+                    }
+                }
+            });
+            if n >= cap as u32 {
+                break;
+            }
+        }
+        n.min(cap as u32) as u16
+    }
+
+    /// Cloud points swept and table hits on the approach (waypoints before the
+    /// closure).
+    fn approach_hits<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+    ) -> (u16, u16) {
+        let Ok(t) = self.trajectory(model, pose, q) else {
+            return (u16::MAX, 0);
+        };
+        let mut hits: u32 = 0;
+        let mut table: u32 = 0;
+        for w in &t.waypoints()[..t.closure_start()] {
+            let boxes = self.hand.collision_boxes(&w.world_from_hand, &w.config);
+            hits += self.penetrations(ws, cloud, &boxes, 1000) as u32;
+            table += self.table_hits(&boxes) as u32;
+        }
+        (hits.min(u16::MAX as u32) as u16, table.min(u16::MAX as u32) as u16)
+    }
+
+    /// Involved links whose pad is within the touch distance of a cloud point.
+    fn touching<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+    ) -> u8 {
+        let pads = self.hand.pads(pose, q);
+        let r = self.cfg.touch_distance;
+        let mut n = 0;
+        for l in 0..LINKS {
+            if !model.involved[l] {
+                continue;
+            }
+            let c = pads[l].point;
+            let d = Vec3::new(r, r, r);
+            let mut hit = false;
+            ws.cloud.for_each_in(&Aabb { min: c - d, max: c + d }, |i| {
+                if let Some(p) = cloud.get(i as usize) {
+                    if (p.p - c).norm_squared() <= r * r {
+                        hit = true;
+                    }
+                }
+            });
+            n += hit as u8;
+        }
+        n
+    }
+
+    /// The reach-to-grasp trajectory τ of a grasp: approach along the model's
+    /// approach direction (hand frame) from the configured back-off with the
+    /// demonstrated pre-grasp configuration, then closure.
+    pub fn trajectory<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        pose: &Pose,
+        q: &HandConfig,
+    ) -> Result<Trajectory, crate::hand::HandError> {
+        let approach = pose.rotation * model.approach;
+        Trajectory::reach_to_grasp(
+            &Waypoint {
+                world_from_hand: *pose,
+                config: *q,
+            },
+            &pre_grasp_for(&model.pre_grasp, q),
+            &approach,
+            self.cfg.backoff,
+            self.cfg.approach_steps,
+            self.cfg.closure_steps,
+        )
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn anneal<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        mut pose: Pose,
+        mut q: HandConfig,
+        collisions: bool,
+        steps: usize,
+        rng: &mut Prng,
+        stats: &mut PlanStats,
+    ) -> (Pose, HandConfig, Energy) {
+        let mut e = self.energy(model, ws, cloud, &pose, &q, collisions);
+        stats.evaluations += 1;
+        let (t0, t1, s_t, s_r, s_q) = if collisions {
+            (0.5f32, 0.02f32, 0.003f32, 0.05f32, 0.04f32)
+        } else {
+            (2.0, 0.1, 0.006, 0.10, 0.08)
+        };
+        let mut best = (pose, q, e);
+        for s in 0..steps {
+            let f = if steps > 1 { s as f32 / (steps - 1) as f32 } else { 1.0 };
+            let temp = t0 * libm::powf(t1 / t0, f);
+            let scale = 1.0 - 0.75 * f;
+            let pivot = pose * nalgebra::Point3::from(model.grasp_center);
+            let axis = Vec3::new(rng.normal(), rng.normal(), rng.normal());
+            let angle = rng.gaussian(0.0, s_r * scale);
+            let dr = match nalgebra::Unit::try_new(axis, 1e-6) {
+                Some(a) => Rot3::from_axis_angle(&a, angle),
+                None => Rot3::identity(),
+            };
+            let dt = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * (s_t * scale);
+            let t_new = pivot.coords + dr * (pose.translation.vector - pivot.coords) + dt;
+            let cand_pose = Pose::from_parts(t_new.into(), dr * pose.rotation);
+            let mut cq = q;
+            for (fi, fq) in cq.q.iter_mut().enumerate() {
+                let _ = fi;
+                fq[0] += rng.gaussian(0.0, 0.3 * s_q * scale);
+                fq[1] += rng.gaussian(0.0, s_q * scale);
+                fq[2] += rng.gaussian(0.0, s_q * scale);
+            }
+            let cq = cq.clamped();
+            if !is_finite3(&cand_pose.translation.vector) {
+                continue;
+            }
+            let ce = self.energy(model, ws, cloud, &cand_pose, &cq, collisions);
+            stats.evaluations += 1;
+            let accept = ce.total >= e.total || rng.next_f32() < libm::expf((ce.total - e.total) / temp);
+            if accept {
+                pose = cand_pose;
+                q = cq;
+                e = ce;
+                if e.total > best.2.total {
+                    best = (pose, q, e);
+                }
+            }
+        }
+        best
+    }
+}
+
+/// The pre-grasp configuration for a grasp: the demonstrated pre-grasp joints,
+/// but no more closed than the grasp itself (so the closure only closes).
+pub fn pre_grasp_for(pre: &HandConfig, grasp: &HandConfig) -> HandConfig {
+    let mut p = *pre;
+    for (pf, gf) in p.q.iter_mut().zip(grasp.q.iter()) {
+        pf[0] = gf[0];
+        pf[1] = pf[1].min(gf[1]);
+        pf[2] = pf[2].min(gf[2]);
+    }
+    p.clamped()
+}
+
+/// Sorts by score, best first; ties by stage-one index (a total order, so the
+/// result is deterministic).
+fn sort_candidates(c: &mut [Candidate]) {
+    c.sort_unstable_by(|a, b| b.score.total_cmp(&a.score).then(a.origin.cmp(&b.origin)));
+}

@@ -1,0 +1,614 @@
+//! The grasp judge: would this reach-to-grasp trajectory lift the object, on the
+//! true geometry?
+//!
+//! 1. **Approach.** The hand's collision boxes are swept along τ up to and
+//!    including the first waypoint of the closure (fingers still open), with
+//!    sub-steps between waypoints. Any box touching the object mesh or dipping
+//!    under the table top is an unexpected collision (the paper's failure mode of
+//!    Figs. 2 and 6); the verdict names the link and the waypoint.
+//! 2. **Closure.** From the open configuration at the final pose, each finger
+//!    closes along the straight joint-space line through its planned grasp
+//!    configuration, and on to the joint limits, until one of its links touches
+//!    the true mesh (or the table); the touch is found by bisection.
+//! 3. **Lift.** Every link (and the palm) within a small tolerance of the mesh
+//!    gives a point contact with Coulomb friction μ (0.5), its cone linearised
+//!    with 8 edges. The grasp lifts when the contacts can balance the object's
+//!    weight, −mg through the centre of mass, with every normal force at most
+//!    the fingertip force (10 N) — checked as a linear program, for gravity
+//!    scaled by a lift margin and tilted by a few degrees each way (the object
+//!    accelerates and the hand tilts while lifting). Force closure (the origin
+//!    strictly inside the convex hull of the primitive wrenches, also an LP) and
+//!    an estimate of the Ferrari–Canny ε (the minimum of the hull's support
+//!    function over a fixed set of directions; an upper bound of the true ε)
+//!    are reported alongside.
+//!
+//! Wrenches are `w = [f; (p − c) × f / ρ]` with c the centre of mass and ρ the
+//! object's radius about it (DOMAIN.md, after GraspIt! and Dex-Net).
+
+use crate::grasp_lp::{LpResult, solve};
+use gazegrasp_core::hand::{
+    Finger, HandConfig, HandModel, JOINT_MAX, JOINT_MIN, LINK_BOXES, LinkId, Obb, Trajectory,
+};
+use gazegrasp_core::math::{Point3, Pose, Vec3};
+use parry3d::query;
+use parry3d::shape::{Cuboid, Shape};
+
+/// Judge parameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JudgeConfig {
+    /// Coulomb friction coefficient.
+    pub mu: f32,
+    /// Edges of each linearised friction cone.
+    pub cone_edges: usize,
+    /// Largest normal force per link, N (the DLR/HIT II fingertip force).
+    pub max_normal_force: f32,
+    /// Gravity, m/s².
+    pub gravity: f32,
+    /// The weight is scaled by this for the lift test (acceleration margin).
+    pub lift_margin: f32,
+    /// Gravity is also tilted by this angle about x and y, both ways, rad.
+    pub tilt: f32,
+    /// Sub-steps between consecutive approach waypoints.
+    pub substeps: usize,
+    /// A link within this distance of the mesh after closure is in contact, m.
+    pub contact_tolerance: f32,
+    /// Coarse closure step, rad (refined by bisection).
+    pub closure_step: f32,
+    /// Fewer links touching the object than this is "no contact".
+    pub min_contacts: usize,
+}
+
+impl Default for JudgeConfig {
+    fn default() -> Self {
+        JudgeConfig {
+            mu: 0.5,
+            cone_edges: 8,
+            max_normal_force: 10.0,
+            gravity: 9.81,
+            lift_margin: 1.5,
+            tilt: 10f32.to_radians(),
+            substeps: 4,
+            contact_tolerance: 0.0015,
+            closure_step: 0.03,
+            min_contacts: 2,
+        }
+    }
+}
+
+/// The object and its surroundings as the judge sees them.
+pub struct JudgeWorld<'a> {
+    /// The object's true mesh (or any parry shape), in its own frame.
+    pub object: &'a dyn Shape,
+    /// Where the object is.
+    pub world_from_object: Pose,
+    /// Mass, kg.
+    pub mass: f32,
+    /// Centre of mass, world frame.
+    pub com: Point3,
+    /// Height of the table top (world z), if there is a table.
+    pub table_z: Option<f32>,
+}
+
+/// What an unexpected collision hit.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Obstacle {
+    /// The object.
+    Object,
+    /// The table.
+    Table,
+}
+
+/// The judge's verdict.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Verdict {
+    /// The object would be lifted.
+    Success,
+    /// A link touched something before the closure.
+    Collision {
+        /// The link.
+        link: LinkId,
+        /// The waypoint index (the segment ending there, for sub-steps).
+        waypoint: usize,
+        /// What it touched.
+        with: Obstacle,
+    },
+    /// Fewer than the minimum number of links touched the object.
+    NoContact,
+    /// The contacts cannot hold the weight.
+    Slip,
+}
+
+impl Verdict {
+    /// The verdict's name as printed in JSON: `success`, `collision`,
+    /// `no_contact` or `slip`.
+    pub fn name(&self) -> &'static str {
+        match self {
+            Verdict::Success => "success",
+            Verdict::Collision { .. } => "collision",
+            Verdict::NoContact => "no_contact",
+            Verdict::Slip => "slip",
+        }
+    }
+}
+
+/// One contact after closure.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct JudgeContact {
+    /// The hand link.
+    pub link: LinkId,
+    /// Contact point on the object, world frame.
+    pub point: Vec3,
+    /// Unit normal along which the link pushes the object.
+    pub normal: Vec3,
+}
+
+/// The judge's full report.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Judgement {
+    /// The verdict.
+    pub verdict: Verdict,
+    /// A one-line human-readable reason.
+    pub reason: String,
+    /// Configuration after the closure (the planned final one if the closure
+    /// never ran).
+    pub final_config: HandConfig,
+    /// Contacts with the object after the closure.
+    pub contacts: Vec<JudgeContact>,
+    /// True when the contact wrenches are in force closure.
+    pub force_closure: bool,
+    /// Estimated Ferrari–Canny ε (≤ 0 when not in force closure).
+    pub epsilon: f32,
+    /// Largest normal force the nominal lift needs, N (NaN when infeasible).
+    pub max_force: f32,
+}
+
+/// The judge: a hand model and parameters.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Judge {
+    /// The hand.
+    pub hand: HandModel,
+    /// Parameters.
+    pub cfg: JudgeConfig,
+}
+
+fn obb_iso(b: &Obb) -> (parry3d::math::Isometry<f32>, Cuboid) {
+    let rot = nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(b.axes));
+    (Pose::from_parts(b.center.into(), rot), Cuboid::new(b.half))
+}
+
+impl Judge {
+    /// A judge with the given parameters.
+    pub fn new(cfg: JudgeConfig) -> Judge {
+        Judge {
+            hand: HandModel::dlr_hit_ii(),
+            cfg,
+        }
+    }
+
+    fn touches_object(&self, w: &JudgeWorld<'_>, b: &Obb) -> bool {
+        let (iso, cub) = obb_iso(b);
+        query::intersection_test(&iso, &cub, &w.world_from_object, w.object).unwrap_or(false)
+    }
+
+    fn touches_table(&self, w: &JudgeWorld<'_>, b: &Obb) -> bool {
+        match w.table_z {
+            Some(z) => b.below_plane(&Vec3::z(), z, 0.0),
+            None => false,
+        }
+    }
+
+    /// Executes τ and judges the grasp (see the module doc). `planned` are the
+    /// links planned to touch the object at the end of the approach (the links
+    /// of F_τ); they may touch it at the first closure waypoint, but not before.
+    pub fn judge(&self, traj: &Trajectory, world: &JudgeWorld<'_>, planned: &[LinkId]) -> Judgement {
+        let wps = traj.waypoints();
+        let Some(last) = wps.last() else {
+            return self.fail(Verdict::NoContact, "empty trajectory".into(), HandConfig::OPEN);
+        };
+        let cs = traj.closure_start().min(wps.len() - 1);
+        // 1. Approach, through the first closure waypoint.
+        for i in 0..=cs {
+            let subs = if i == 0 { 1 } else { self.cfg.substeps.max(1) };
+            for k in 1..=subs {
+                let s = if i == 0 { 0.0 } else { (i - 1) as f32 + k as f32 / subs as f32 };
+                let Some(st) = traj.sample(s) else { continue };
+                let boxes = self.hand.collision_boxes(&st.world_from_hand, &st.config);
+                let at_final = i == cs && k == subs;
+                for (bi, b) in boxes.iter().enumerate() {
+                    let link = LINK_BOXES[bi].link;
+                    let exempt = at_final && planned.contains(&link);
+                    let with = if !exempt && self.touches_object(world, b) {
+                        Some(Obstacle::Object)
+                    } else if self.touches_table(world, b) {
+                        Some(Obstacle::Table)
+                    } else {
+                        None
+                    };
+                    if let Some(with) = with {
+                        let v = Verdict::Collision { link, waypoint: i, with };
+                        let what = match with {
+                            Obstacle::Object => "the object",
+                            Obstacle::Table => "the table",
+                        };
+                        return self.fail(v, format!("{} hit {what} on the approach at waypoint {i}", link.name()), last.config);
+                    }
+                }
+            }
+        }
+        // 2. Closure at the final pose.
+        let pose = last.world_from_hand;
+        let fin = self.close(world, &pose, &wps[cs].config, &last.config);
+        // 3. Contacts and the lift test.
+        let contacts = self.contacts(world, &pose, &fin);
+        let touching = Judge::contact_links(&contacts);
+        let names: Vec<&str> = touching.iter().map(|l| l.name()).collect();
+        if touching.len() < self.cfg.min_contacts {
+            return Judgement {
+                verdict: Verdict::NoContact,
+                reason: format!("only {} link(s) touch the object after closure [{}]", touching.len(), names.join(", ")),
+                final_config: fin,
+                contacts,
+                force_closure: false,
+                epsilon: 0.0,
+                max_force: f32::NAN,
+            };
+        }
+        let q = self.quality(world, &contacts);
+        let (verdict, reason) = if q.lifts {
+            (
+                Verdict::Success,
+                format!(
+                    "lifts: {} links [{}], max normal force {:.2} N, force closure {}, eps {:.3}",
+                    touching.len(),
+                    names.join(", "),
+                    q.max_force,
+                    q.force_closure,
+                    q.epsilon
+                ),
+            )
+        } else {
+            (
+                Verdict::Slip,
+                format!(
+                    "slips: {} links [{}] cannot hold {:.2} kg within {:.0} N per link ({})",
+                    touching.len(),
+                    names.join(", "),
+                    world.mass,
+                    self.cfg.max_normal_force,
+                    q.failed
+                ),
+            )
+        };
+        Judgement {
+            verdict,
+            reason,
+            final_config: fin,
+            contacts,
+            force_closure: q.force_closure,
+            epsilon: q.epsilon,
+            max_force: q.max_force,
+        }
+    }
+
+    fn fail(&self, verdict: Verdict, reason: String, cfg: HandConfig) -> Judgement {
+        Judgement {
+            verdict,
+            reason,
+            final_config: cfg,
+            contacts: Vec::new(),
+            force_closure: false,
+            epsilon: 0.0,
+            max_force: f32::NAN,
+        }
+    }
+
+    /// Closes every finger from `open` along the line through `target` (and on
+    /// to the limits) until it touches the object or the table; returns the
+    /// configuration reached.
+    pub fn close(&self, world: &JudgeWorld<'_>, pose: &Pose, open: &HandConfig, target: &HandConfig) -> HandConfig {
+        let mut fin = *open;
+        for f in Finger::ALL {
+            fin.q[f.index()] = self.close_finger(world, pose, &fin, open, target, f);
+        }
+        fin
+    }
+
+    /// Closes one finger from `open` along the line through `target` until a
+    /// link touches the object or the table; returns its `[J1, J2, J3]`.
+    fn close_finger(
+        &self,
+        world: &JudgeWorld<'_>,
+        pose: &Pose,
+        base: &HandConfig,
+        open: &HandConfig,
+        target: &HandConfig,
+        f: Finger,
+    ) -> [f32; 3] {
+        let i = f.index();
+        let o = open.q[i];
+        let mut d = [target.q[i][0] - o[0], target.q[i][1] - o[1], target.q[i][2] - o[2]];
+        let norm = (d[1] * d[1] + d[2] * d[2]).sqrt();
+        if norm < 1e-4 {
+            // No planned motion: close both flexion joints equally.
+            d = [0.0, 1.0, 1.0];
+        } else {
+            d = [d[0] / norm, d[1] / norm, d[2] / norm];
+        }
+        let at = |s: f32| -> [f32; 3] {
+            core::array::from_fn(|k| (o[k] + d[k] * s).clamp(JOINT_MIN[k], JOINT_MAX[k]))
+        };
+        let blocked = |s: f32| -> bool {
+            let mut c = *base;
+            c.q[i] = at(s);
+            self.hand
+                .finger_boxes(pose, &c, f)
+                .iter()
+                .any(|b| self.touches_object(world, b) || self.touches_table(world, b))
+        };
+        // Longest useful travel: until every joint stops at a limit.
+        let mut s_max: f32 = 0.0;
+        for k in 1..3 {
+            if d[k] > 1e-6 {
+                s_max = s_max.max((JOINT_MAX[k] - o[k]) / d[k]);
+            } else if d[k] < -1e-6 {
+                s_max = s_max.max((JOINT_MIN[k] - o[k]) / d[k]);
+            }
+        }
+        if blocked(0.0) {
+            return at(0.0);
+        }
+        let step = self.cfg.closure_step.max(1e-3);
+        let mut s = 0.0;
+        while s < s_max {
+            let next = (s + step).min(s_max);
+            if blocked(next) {
+                let (mut lo, mut hi) = (s, next);
+                for _ in 0..8 {
+                    let mid = 0.5 * (lo + hi);
+                    if blocked(mid) {
+                        hi = mid;
+                    } else {
+                        lo = mid;
+                    }
+                }
+                return at(lo);
+            }
+            s = next;
+        }
+        at(s_max)
+    }
+
+    /// Contact points after the closure: each box's surface is sampled on a
+    /// 3 × 3 grid per face, and every sample within the contact tolerance of the
+    /// object becomes a point contact whose normal points from the hand to the
+    /// object. A pad lying flat on a face thus gives a patch of contacts, which
+    /// (unlike a single point) resists torsion, as a real finger pad does.
+    pub fn contacts(&self, world: &JudgeWorld<'_>, pose: &Pose, cfg: &HandConfig) -> Vec<JudgeContact> {
+        let boxes = self.hand.collision_boxes(pose, cfg);
+        let inv = world.world_from_object.inverse();
+        let mut out: Vec<JudgeContact> = Vec::new();
+        let tol = self.cfg.contact_tolerance;
+        for (bi, b) in boxes.iter().enumerate() {
+            let link = LINK_BOXES[bi].link;
+            let (iso, _) = obb_iso(b);
+            // Quick reject: the box grown by the tolerance must reach the object.
+            let grown = Cuboid::new(b.half + Vec3::repeat(tol));
+            if !query::intersection_test(&iso, &grown, &world.world_from_object, world.object).unwrap_or(false) {
+                continue;
+            }
+            for axis in 0..3 {
+                for sign in [-1.0f32, 1.0] {
+                    for i in 0..3 {
+                        for j in 0..3 {
+                            let (u, v) = ((axis + 1) % 3, (axis + 2) % 3);
+                            let mut l = Vec3::zeros();
+                            l[axis] = sign * b.half[axis];
+                            l[u] = (i as f32 - 1.0) * b.half[u];
+                            l[v] = (j as f32 - 1.0) * b.half[v];
+                            let p = b.center + b.axes * l;
+                            let local = inv * Point3::from(p);
+                            let proj = world.object.project_local_point(&local, false);
+                            let q = world.world_from_object * proj.point;
+                            let d = q.coords - p;
+                            let dist = d.norm();
+                            if dist > tol {
+                                continue;
+                            }
+                            let mut face_n = Vec3::zeros();
+                            face_n[axis] = sign;
+                            let outward = b.axes * face_n;
+                            let n = if dist > 1e-5 { d / dist } else { outward };
+                            // A contact pushes out of the hand's face.
+                            if n.dot(&outward) < 0.0 {
+                                continue;
+                            }
+                            out.push(JudgeContact { link, point: q.coords, normal: n });
+                        }
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The links among `contacts`, ascending, without repeats.
+    pub fn contact_links(contacts: &[JudgeContact]) -> Vec<LinkId> {
+        let mut v: Vec<LinkId> = contacts.iter().map(|c| c.link).collect();
+        v.sort();
+        v.dedup();
+        v
+    }
+
+    /// The lift test and the quality measures for a set of contacts.
+    pub fn quality(&self, world: &JudgeWorld<'_>, contacts: &[JudgeContact]) -> Quality {
+        let c = world.com.coords;
+        let rho = self.object_radius(world).max(0.01);
+        let edges = self.cfg.cone_edges.max(3);
+        // Primitive forces (normal component 1) and wrenches.
+        let links = Judge::contact_links(contacts);
+        let mut forces: Vec<(usize, Vec3, Vec3)> = Vec::new(); // (link slot, force, point)
+        for k in contacts.iter() {
+            let ci = links.iter().position(|l| *l == k.link).unwrap_or(0);
+            let n = k.normal.normalize();
+            let t1 = gazegrasp_core::surface::any_perpendicular(&n);
+            let t2 = n.cross(&t1);
+            for e in 0..edges {
+                let a = std::f32::consts::TAU * e as f32 / edges as f32;
+                let f = n + (t1 * a.cos() + t2 * a.sin()) * self.cfg.mu;
+                forces.push((ci, f, k.point));
+            }
+        }
+        let wrench = |f: &Vec3, p: &Vec3| -> [f64; 6] {
+            let tau = (p - c).cross(f) / rho;
+            [f.x as f64, f.y as f64, f.z as f64, tau.x as f64, tau.y as f64, tau.z as f64]
+        };
+        let ws: Vec<[f64; 6]> = forces.iter().map(|(_, f, p)| wrench(f, p)).collect();
+        let nv = ws.len();
+        // Lift: Σλ w = [m g_up; 0] (the contacts cancel the weight), per-contact
+        // normal force ≤ F_max, minimise the total normal force.
+        let lift = |g_dir: Vec3, scale: f32| -> Option<(f64, f64)> {
+            let weight = -g_dir * (world.mass * self.cfg.gravity * scale);
+            let b = [weight.x as f64, weight.y as f64, weight.z as f64, 0.0, 0.0, 0.0];
+            let a_eq: Vec<Vec<f64>> = (0..6).map(|r| ws.iter().map(|w| w[r]).collect()).collect();
+            let a_le: Vec<Vec<f64>> = (0..links.len())
+                .map(|ci| forces.iter().map(|(k, _, _)| if *k == ci { 1.0 } else { 0.0 }).collect())
+                .collect();
+            let b_le = vec![self.cfg.max_normal_force as f64; links.len()];
+            match solve(&vec![1.0; nv], &a_eq, &b, &a_le, &b_le) {
+                LpResult::Optimal { x, objective } => {
+                    let mut maxf: f64 = 0.0;
+                    for ci in 0..links.len() {
+                        let s: f64 = forces.iter().zip(&x).filter(|((k, _, _), _)| *k == ci).map(|(_, v)| *v).sum();
+                        maxf = maxf.max(s);
+                    }
+                    Some((objective, maxf))
+                }
+                _ => None,
+            }
+        };
+        let down = -Vec3::z();
+        let nominal = lift(down, 1.0);
+        let mut lifts = nominal.is_some();
+        let mut failed = String::new();
+        if nominal.is_none() {
+            failed = "weight".into();
+        }
+        if lifts {
+            let t = self.cfg.tilt;
+            let tilts = [
+                (Vec3::x_axis(), t),
+                (Vec3::x_axis(), -t),
+                (Vec3::y_axis(), t),
+                (Vec3::y_axis(), -t),
+            ];
+            if lift(down, self.cfg.lift_margin).is_none() {
+                lifts = false;
+                failed = format!("weight x{:.1}", self.cfg.lift_margin);
+            }
+            for (axis, ang) in tilts {
+                if !lifts {
+                    break;
+                }
+                let g = nalgebra::UnitQuaternion::from_axis_angle(&axis, ang) * down;
+                if lift(g, 1.0).is_none() {
+                    lifts = false;
+                    failed = format!("gravity tilted {:.0} deg", ang.to_degrees());
+                }
+            }
+        }
+        let force_closure = force_closure(&ws);
+        let epsilon = if force_closure { epsilon_estimate(&ws) } else { 0.0 };
+        Quality {
+            lifts,
+            force_closure,
+            epsilon,
+            max_force: nominal.map(|(_, m)| m as f32).unwrap_or(f32::NAN),
+            failed,
+        }
+    }
+
+    fn object_radius(&self, world: &JudgeWorld<'_>) -> f32 {
+        let b = world.object.compute_aabb(&world.world_from_object);
+        let c = world.com.coords;
+        let mut r: f32 = 0.0;
+        for i in 0..8 {
+            let p = Vec3::new(
+                if i & 1 == 0 { b.mins.x } else { b.maxs.x },
+                if i & 2 == 0 { b.mins.y } else { b.maxs.y },
+                if i & 4 == 0 { b.mins.z } else { b.maxs.z },
+            );
+            r = r.max((p - c).norm());
+        }
+        r
+    }
+}
+
+/// The result of [`Judge::quality`].
+#[derive(Clone, Debug, PartialEq)]
+pub struct Quality {
+    /// The lift test passed (nominal, margin and tilts).
+    pub lifts: bool,
+    /// The primitive wrenches are in force closure.
+    pub force_closure: bool,
+    /// Estimated Ferrari–Canny ε.
+    pub epsilon: f32,
+    /// Largest normal force of the nominal lift, N.
+    pub max_force: f32,
+    /// Which lift case failed (empty when none).
+    pub failed: String,
+}
+
+/// Force closure: the origin strictly inside the convex hull of `ws`, i.e. the
+/// wrenches positively span R⁶. That holds exactly when they have rank 6 and
+/// −Σ_j w_j is a non-negative combination of them (then Σ_j (1 + μ_j) w_j = 0
+/// with every coefficient positive) — one LP feasibility problem.
+pub fn force_closure(ws: &[[f64; 6]]) -> bool {
+    let n = ws.len();
+    if n < 7 || rank6(ws) < 6 {
+        return false;
+    }
+    let a_eq: Vec<Vec<f64>> = (0..6).map(|r| ws.iter().map(|w| w[r]).collect()).collect();
+    let b_eq: Vec<f64> = (0..6).map(|r| -ws.iter().map(|w| w[r]).sum::<f64>()).collect();
+    matches!(solve(&vec![0.0; n], &a_eq, &b_eq, &[], &[]), LpResult::Optimal { .. })
+}
+
+fn rank6(ws: &[[f64; 6]]) -> usize {
+    let mut m = nalgebra::DMatrix::<f64>::zeros(6, ws.len());
+    for (j, w) in ws.iter().enumerate() {
+        for r in 0..6 {
+            m[(r, j)] = w[r];
+        }
+    }
+    m.rank(1e-9)
+}
+
+/// min over a fixed set of unit directions u of max_j u·w_j: an upper bound of
+/// the Ferrari–Canny ε (the distance from the origin to the hull's boundary).
+pub fn epsilon_estimate(ws: &[[f64; 6]]) -> f32 {
+    let mut rng = gazegrasp_core::rng::Prng::new(0x6570_7369);
+    let mut best = f64::INFINITY;
+    let mut dirs: Vec<[f64; 6]> = Vec::with_capacity(2060);
+    for k in 0..6 {
+        for s in [-1.0, 1.0] {
+            let mut u = [0.0; 6];
+            u[k] = s;
+            dirs.push(u);
+        }
+    }
+    for _ in 0..2048 {
+        let mut u: [f64; 6] = core::array::from_fn(|_| rng.normal() as f64);
+        let n = u.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-12);
+        for v in u.iter_mut() {
+            *v /= n;
+        }
+        dirs.push(u);
+    }
+    for u in &dirs {
+        let h = ws
+            .iter()
+            .map(|w| (0..6).map(|r| u[r] * w[r]).sum::<f64>())
+            .fold(f64::NEG_INFINITY, f64::max);
+        best = best.min(h);
+    }
+    best as f32
+}
