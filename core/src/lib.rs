@@ -10,6 +10,7 @@
 //!
 //! Module map (the paper's symbols in brackets):
 //! - [`math`]: the scalar and geometry types shared by every module.
+//! - [`nbv`]: view selection — u1 (Eqs 2–6), u2 (Eqs 7–14), κ and p_collision (Eqs 15–17).
 //! - [`rng`]: the seeded PRNG every random draw comes from.
 //! - [`camera`]: pinhole intrinsics with Brown–Conrady distortion.
 //! - [`clock`]: the caller-supplied notion of time.
@@ -31,5 +32,6 @@ pub mod console;
 pub mod controller;
 pub mod depth;
 pub mod math;
+pub mod nbv;
 pub mod rng;
 pub mod surface;
