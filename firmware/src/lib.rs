@@ -1,0 +1,7 @@
+//! Library side of the `gazegrasp` firmware: the runner loop that wires hal
+//! devices to the core controller, shared by the binary and the end-to-end
+//! tests.
+#![deny(unsafe_code)]
+#![warn(missing_docs)]
+
+pub mod runner;
