@@ -40,3 +40,5 @@ pub mod camera;
 pub mod console;
 pub mod hand;
 pub mod time;
+
+pub mod carmine;

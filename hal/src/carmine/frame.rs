@@ -1,0 +1,330 @@
+//! Frame assembly: turns the depth packets of the stream into whole frames
+//! of shift values, never mixing two frames.
+//!
+//! A frame is a start packet, buffer packets and an end packet with
+//! consecutive packet ids. Sequence numbers are checked on every depth
+//! packet: a repeated id is a duplicate and ignored; an id behind the
+//! expected one arrived out of order and is ignored (its place was already
+//! counted as lost); an id ahead means packets were lost — the gap is
+//! counted and the frame in progress is *corrupt*: nothing more is decoded
+//! into it (with PS-compression the data after a gap cannot be placed), so
+//! it holds only its own pixels before the gap and zeros after.
+//!
+//! A transfer cut short makes the parser read the next packet's header as
+//! payload, so a packet's data is only trusted once the *next* header
+//! arrives in sequence: start and buffer packets are staged (up to `P`
+//! bytes) and decoded when their successor validates them, discarded when a
+//! gap follows. The end packet is decoded at once; bytes it swallowed would
+//! overrun the frame, which marks it incomplete. At its end
+//! packet a corrupt or short frame is delivered marked incomplete, or
+//! dropped, as configured; a frame whose end packet never comes (the next
+//! start packet arrives first) is always dropped.
+
+use super::format::{DepthFormat, ShiftDecoder, ShiftSink};
+use super::packet::{PacketHandler, PacketHeader, TYPE_DEPTH_END, TYPE_DEPTH_START};
+
+/// What to do with a frame that lost data.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum IncompletePolicy {
+    /// Deliver it with `complete = false`; lost pixels are 0.
+    Deliver,
+    /// Drop it and wait for the next one.
+    Drop,
+}
+
+/// Counters of the frame assembler.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StreamStats {
+    /// Depth packets seen (duplicates and late ones included).
+    pub depth_packets: u32,
+    /// Packets of other types, ignored.
+    pub foreign_packets: u32,
+    /// Sequence gaps (each a run of lost packets).
+    pub sequence_gaps: u32,
+    /// Packets lost in those gaps.
+    pub packets_lost: u32,
+    /// Packets whose id repeated the previous one.
+    pub duplicates: u32,
+    /// Packets that arrived behind the sequence.
+    pub out_of_order: u32,
+    /// Data packets outside any frame (before the first start packet).
+    pub orphan_packets: u32,
+    /// Frames delivered complete.
+    pub frames_complete: u32,
+    /// Frames delivered marked incomplete.
+    pub frames_incomplete: u32,
+    /// Frames dropped (by policy, or without an end packet).
+    pub frames_dropped: u32,
+    /// Pixels beyond the frame size, discarded.
+    pub overflow_pixels: u32,
+}
+
+/// A frame ready in the assembler's buffer.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct AssembledFrame {
+    /// Ordinal of the frame's start packet on the stream (1 for the first).
+    pub index: u32,
+    /// Device ticks at the end packet, unwrapped to 64 bits.
+    pub device_ticks: u64,
+    /// False when data was lost, the frame was short or overran.
+    pub complete: bool,
+    /// Pixels decoded before any loss.
+    pub pixels_decoded: usize,
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum FrameState {
+    /// Between frames.
+    Idle,
+    /// Inside a frame; `corrupt` once data was lost.
+    InFrame { corrupt: bool, overran: bool },
+}
+
+/// Default staging capacity: the largest packet payload accepted.
+pub const DEFAULT_STAGING: usize = 8192;
+
+/// Assembles frames of `width · height` shifts into a caller-owned buffer,
+/// staging up to `P` payload bytes of one packet.
+#[derive(Debug)]
+pub struct FrameAssembler<B, const P: usize = DEFAULT_STAGING> {
+    shifts: B,
+    staged: [u8; P],
+    staged_len: usize,
+    pixels: usize,
+    decoder: ShiftDecoder,
+    policy: IncompletePolicy,
+    state: FrameState,
+    /// Whether the packet being received is to be decoded.
+    accept_data: bool,
+    /// Type of the packet being received.
+    current_kind: u16,
+    current_ts: u32,
+    last_id: Option<u16>,
+    frames_started: u32,
+    ts_high: u64,
+    last_ts: Option<u32>,
+    decoded: usize,
+    ready: Option<AssembledFrame>,
+    stats: StreamStats,
+}
+
+impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> FrameAssembler<B, P> {
+    /// An assembler decoding `format` into `shifts` (its length is the frame
+    /// size).
+    pub fn new(shifts: B, format: DepthFormat, policy: IncompletePolicy) -> Self {
+        let pixels = shifts.as_ref().len();
+        FrameAssembler {
+            shifts,
+            staged: [0; P],
+            staged_len: 0,
+            pixels,
+            decoder: ShiftDecoder::new(format),
+            policy,
+            state: FrameState::Idle,
+            accept_data: false,
+            current_kind: 0,
+            current_ts: 0,
+            last_id: None,
+            frames_started: 0,
+            ts_high: 0,
+            last_ts: None,
+            decoded: 0,
+            ready: None,
+            stats: StreamStats::default(),
+        }
+    }
+
+    /// The counters.
+    pub fn stats(&self) -> StreamStats {
+        self.stats
+    }
+
+    /// Frames whose start packet has been seen.
+    pub fn frames_started(&self) -> u32 {
+        self.frames_started
+    }
+
+    /// Takes the frame that is ready, if any; its shifts are in
+    /// [`FrameAssembler::shifts`] until more data is fed.
+    pub fn take_ready(&mut self) -> Option<AssembledFrame> {
+        self.ready.take()
+    }
+
+    /// The shift buffer.
+    pub fn shifts(&self) -> &[u16] {
+        self.shifts.as_ref()
+    }
+
+    /// Forgets the frame in progress and the sequence (after a transport
+    /// restart); counters are kept.
+    pub fn reset(&mut self) {
+        self.staged_len = 0;
+        self.state = FrameState::Idle;
+        self.accept_data = false;
+        self.last_id = None;
+        self.ready = None;
+    }
+
+    /// Decodes bytes into the frame.
+    fn decode(&mut self, start: usize, len: usize, from_stage: bool, chunk: &[u8]) {
+        let mut sink = ShiftSink::new(self.shifts.as_mut(), self.decoded);
+        if from_stage {
+            self.decoder
+                .feed(&self.staged[start..start + len], &mut sink);
+        } else {
+            self.decoder.feed(chunk, &mut sink);
+        }
+        self.decoded = sink.pos();
+        let overflow = sink.overflow();
+        if overflow > 0 {
+            self.stats.overflow_pixels = self.stats.overflow_pixels.saturating_add(overflow as u32);
+            if let FrameState::InFrame { corrupt, .. } = self.state {
+                self.state = FrameState::InFrame {
+                    corrupt,
+                    overran: true,
+                };
+            }
+        }
+    }
+
+    /// The staged packet was validated by its successor: decode it.
+    fn commit_staged(&mut self) {
+        let len = core::mem::take(&mut self.staged_len);
+        if len > 0 && matches!(self.state, FrameState::InFrame { corrupt: false, .. }) {
+            self.decode(0, len, true, &[]);
+        }
+    }
+
+    fn mark_corrupt(&mut self) {
+        self.staged_len = 0;
+        if let FrameState::InFrame { overran, .. } = self.state {
+            self.state = FrameState::InFrame {
+                corrupt: true,
+                overran,
+            };
+        }
+        self.accept_data = false;
+    }
+
+    fn unwrap_ticks(&mut self, ts: u32) -> u64 {
+        if let Some(last) = self.last_ts {
+            if ts < last && last - ts > 0x8000_0000 {
+                self.ts_high += 1 << 32;
+            }
+        }
+        self.last_ts = Some(ts);
+        self.ts_high + ts as u64
+    }
+
+    fn finish_frame(&mut self) {
+        let FrameState::InFrame { corrupt, overran } = self.state else {
+            return;
+        };
+        self.state = FrameState::Idle;
+        self.accept_data = false;
+        let complete =
+            !corrupt && !overran && self.decoded == self.pixels && self.decoder.at_boundary();
+        let ticks = self.unwrap_ticks(self.current_ts);
+        if !complete && self.policy == IncompletePolicy::Drop {
+            self.stats.frames_dropped += 1;
+            return;
+        }
+        let decoded = self.decoded.min(self.pixels);
+        if let Some(rest) = self.shifts.as_mut().get_mut(decoded..) {
+            rest.fill(0);
+        }
+        if complete {
+            self.stats.frames_complete += 1;
+        } else {
+            self.stats.frames_incomplete += 1;
+        }
+        self.ready = Some(AssembledFrame {
+            index: self.frames_started,
+            device_ticks: ticks,
+            complete,
+            pixels_decoded: decoded,
+        });
+    }
+}
+
+impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> PacketHandler for FrameAssembler<B, P> {
+    fn packet_start(&mut self, h: &PacketHeader) {
+        self.accept_data = false;
+        self.current_kind = 0;
+        if !h.is_depth() {
+            self.stats.foreign_packets += 1;
+            return;
+        }
+        self.stats.depth_packets += 1;
+        if let Some(last) = self.last_id {
+            let ahead = h.packet_id.wrapping_sub(last.wrapping_add(1));
+            if h.packet_id == last {
+                self.stats.duplicates += 1;
+                return;
+            } else if ahead >= 0x8000 {
+                self.stats.out_of_order += 1;
+                return;
+            } else if ahead > 0 {
+                self.stats.sequence_gaps += 1;
+                self.stats.packets_lost += ahead as u32;
+                self.mark_corrupt();
+            }
+        }
+        // In sequence (or the first packet seen): the staged packet is good.
+        self.commit_staged();
+        self.last_id = Some(h.packet_id);
+        self.current_kind = h.kind;
+        self.current_ts = h.timestamp;
+        if h.kind == TYPE_DEPTH_START {
+            if self.state != FrameState::Idle {
+                // The previous frame never ended.
+                self.stats.frames_dropped += 1;
+            }
+            self.frames_started = self.frames_started.wrapping_add(1);
+            self.decoder.reset();
+            self.decoded = 0;
+            self.state = FrameState::InFrame {
+                corrupt: false,
+                overran: false,
+            };
+        }
+        match self.state {
+            FrameState::Idle => self.stats.orphan_packets += 1,
+            FrameState::InFrame { corrupt, .. } => self.accept_data = !corrupt,
+        }
+    }
+
+    fn packet_data(&mut self, chunk: &[u8]) {
+        if !self.accept_data {
+            return;
+        }
+        if self.current_kind == TYPE_DEPTH_END {
+            self.decode(0, 0, false, chunk);
+            return;
+        }
+        match self
+            .staged
+            .get_mut(self.staged_len..self.staged_len + chunk.len())
+        {
+            Some(dst) => {
+                dst.copy_from_slice(chunk);
+                self.staged_len += chunk.len();
+            }
+            None => {
+                // Larger than the staging area: cannot be checked, so lost.
+                self.stats.overflow_pixels = self.stats.overflow_pixels.saturating_add(1);
+                self.mark_corrupt();
+            }
+        }
+    }
+
+    fn packet_end(&mut self) -> bool {
+        let kind = core::mem::take(&mut self.current_kind);
+        self.accept_data = false;
+        if kind == TYPE_DEPTH_END {
+            self.finish_frame();
+            return self.ready.is_some();
+        }
+        false
+    }
+}
