@@ -10,10 +10,16 @@
 //!
 //! Module map (the paper's symbols in brackets):
 //! - [`math`]: the scalar and geometry types shared by every module.
+//! - [`nbv`]: view selection — u1 (Eqs 2–6), u2 (Eqs 7–14), κ and p_collision (Eqs 15–17).
 //! - [`rng`]: the seeded PRNG every random draw comes from.
 //! - [`camera`]: pinhole intrinsics with Brown–Conrady distortion.
+//! - [`clock`]: the caller-supplied notion of time.
+//! - [`controller`]: the phase state machine of Algorithm 5 (sans-IO).
+//! - [`console`]: the operator's line protocol, parsed and answered without a heap.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
+//! - [`hand`]: the DLR/HIT II hand model, its collision boxes, pads (F_τ) and
+//!   the reach-to-grasp trajectory τ.
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -23,7 +29,12 @@
 )]
 
 pub mod camera;
+pub mod clock;
+pub mod console;
+pub mod controller;
 pub mod depth;
+pub mod hand;
 pub mod math;
+pub mod nbv;
 pub mod rng;
 pub mod surface;
