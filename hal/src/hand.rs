@@ -5,7 +5,8 @@
 //! J1 abduction, J2 proximal flexion, J3 middle flexion, and J4 distal
 //! flexion coupled 1:1 to J3. The trait speaks in the 15 controllable DOF,
 //! a [`Joints`] vector in radians ordered finger by finger — thumb, index,
-//! middle, ring, little — and within a finger (J1, J2, J3). [`couple`] and
+//! middle, ring, little — and within a finger (J1, J2, J3): the order of the
+//! core's `HandConfig::to_flat` (the layout constants are the core's). [`couple`] and
 //! [`uncouple`] convert from and to the full 20-joint configuration (with J4),
 //! enforcing the coupling J4 = J3.
 //!
@@ -13,14 +14,10 @@
 //! hands the driver new set points that its control cycle sends;
 //! [`Hand::feedback`] returns the latest state it received.
 
-/// Number of fingers.
-pub const FINGERS: usize = 5;
-/// Controllable degrees of freedom per finger (J1, J2, J3; J4 is coupled).
-pub const DOF_PER_FINGER: usize = 3;
-/// Controllable degrees of freedom of the hand.
-pub const DOF: usize = FINGERS * DOF_PER_FINGER;
-/// Joints per finger including the coupled distal one.
-pub const JOINTS_PER_FINGER: usize = 4;
+pub use gazegrasp_core::hand::kinematics::{
+    DOF, DOF_PER_FINGER, FINGERS, Finger, HandConfig, JOINTS_PER_FINGER,
+};
+use gazegrasp_core::hand::kinematics::{JOINT_MAX, JOINT_MIN, JOINT_VELOCITY_MAX};
 
 /// The 15 controllable joint angles (or velocities, torques) of the hand,
 /// index `finger * 3 + j` with `finger` in [`Finger`] order and `j` 0 = J1
@@ -30,28 +27,16 @@ pub type Joints = [f32; DOF];
 /// The full configuration: per finger (J1, J2, J3, J4).
 pub type FullJoints = [[f32; JOINTS_PER_FINGER]; FINGERS];
 
-/// The fingers, in the order of [`Joints`].
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
-pub enum Finger {
-    /// The thumb.
-    Thumb = 0,
-    /// The index finger.
-    Index = 1,
-    /// The middle finger.
-    Middle = 2,
-    /// The ring finger.
-    Ring = 3,
-    /// The little finger.
-    Little = 4,
-}
-
 /// Lower and upper limit of each of the three DOF of a finger, radians
 /// (DOMAIN.md: J1 ±15°, J2 0…85°, J3 = J4 0…65°).
-pub const JOINT_LIMITS: [(f32, f32); DOF_PER_FINGER] =
-    [(-0.2618, 0.2618), (0.0, 1.4835), (0.0, 1.1345)];
+pub const JOINT_LIMITS: [(f32, f32); DOF_PER_FINGER] = [
+    (JOINT_MIN[0], JOINT_MAX[0]),
+    (JOINT_MIN[1], JOINT_MAX[1]),
+    (JOINT_MIN[2], JOINT_MAX[2]),
+];
 
 /// Largest joint speed, rad/s (DOMAIN.md: 360°/s).
-pub const MAX_VELOCITY: f32 = core::f32::consts::TAU;
+pub const MAX_VELOCITY: f32 = JOINT_VELOCITY_MAX;
 
 /// The limits of DOF `i` of [`Joints`].
 pub fn limits(i: usize) -> (f32, f32) {

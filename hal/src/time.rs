@@ -5,57 +5,15 @@
 //! core): the caller reads its [`Clock`] once per cycle and hands the instant
 //! to `poll`/`cycle` calls. An instant is a count of microseconds since an
 //! arbitrary epoch (power-on, the start of a simulation); `u64` microseconds
-//! last 584 000 years, so arithmetic saturates instead of wrapping.
+//! last 584 000 years, so arithmetic saturates instead of wrapping. The type
+//! is the core's [`gazegrasp_core::clock::Instant`].
 
 use core::time::Duration;
 
-/// A point in monotonic time, microseconds since the clock's epoch.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Hash)]
-pub struct Instant(u64);
-
-impl Instant {
-    /// The epoch.
-    pub const ZERO: Instant = Instant(0);
-
-    /// The instant `us` microseconds after the epoch.
-    pub const fn from_micros(us: u64) -> Instant {
-        Instant(us)
-    }
-
-    /// The instant `ms` milliseconds after the epoch (saturating).
-    pub const fn from_millis(ms: u64) -> Instant {
-        Instant(ms.saturating_mul(1000))
-    }
-
-    /// Microseconds since the epoch.
-    pub const fn as_micros(self) -> u64 {
-        self.0
-    }
-
-    /// Time from `earlier` to `self`; zero when `earlier` is later.
-    pub fn saturating_duration_since(self, earlier: Instant) -> Duration {
-        Duration::from_micros(self.0.saturating_sub(earlier.0))
-    }
-
-    /// `self + d`, saturating at the end of time.
-    pub fn saturating_add(self, d: Duration) -> Instant {
-        let us = u64::try_from(d.as_micros()).unwrap_or(u64::MAX);
-        Instant(self.0.saturating_add(us))
-    }
-}
-
-impl core::ops::Add<Duration> for Instant {
-    type Output = Instant;
-    fn add(self, d: Duration) -> Instant {
-        self.saturating_add(d)
-    }
-}
-
-impl core::fmt::Display for Instant {
-    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
-        write!(f, "{}.{:06} s", self.0 / 1_000_000, self.0 % 1_000_000)
-    }
-}
+/// A point in monotonic time, microseconds since the clock's epoch: the
+/// core's own type, so instants pass between devices and the controller
+/// unchanged.
+pub use gazegrasp_core::clock::Instant;
 
 /// Kinds of clock failure.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -107,7 +65,7 @@ impl ManualClock {
 
     /// Moves the clock forward by `d`.
     pub fn advance(&mut self, d: Duration) {
-        self.now = self.now + d;
+        self.now = self.now.saturating_add(d);
     }
 
     /// Sets the clock to `t` if that is not in the past (monotonicity).
@@ -166,17 +124,6 @@ impl Clock for StdClock {
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn instant_arithmetic_saturates() {
-        let a = Instant::from_millis(5);
-        let b = a + Duration::from_micros(250);
-        assert_eq!(b.as_micros(), 5_250);
-        assert_eq!(b.saturating_duration_since(a), Duration::from_micros(250));
-        assert_eq!(a.saturating_duration_since(b), Duration::ZERO);
-        let end = Instant::from_micros(u64::MAX - 1) + Duration::from_secs(10);
-        assert_eq!(end.as_micros(), u64::MAX);
-    }
 
     #[test]
     fn manual_clock_is_monotonic() {
