@@ -42,3 +42,4 @@ pub mod hand;
 pub mod time;
 
 pub mod carmine;
+pub mod dlr;
