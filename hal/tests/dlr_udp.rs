@@ -196,12 +196,12 @@ fn watchdog_trips_holds_and_refuses_motion_until_reset() {
     assert_eq!(hand.stats().watchdog_trips, 1);
     // The command sent now holds the last measured position.
     let c = fake.last_command();
-    for i in 0..15 {
+    for (i, m) in measured.iter().enumerate() {
         let (f, j) = (i / 3, i % 3);
         let w = f * 3 + (2 - j);
         let sign = if j == 0 { -1.0 } else { 1.0 };
         let lo_hi = gazegrasp_hal::hand::limits(i);
-        let expect = measured[i].clamp(lo_hi.0, lo_hi.1).to_degrees() * sign;
+        let expect = m.clamp(lo_hi.0, lo_hi.1).to_degrees() * sign;
         assert!((be_f32(&c, 6 + w) - expect).abs() < 1e-3, "joint {i}");
     }
     // Motion refused, fault reported, until reset.
