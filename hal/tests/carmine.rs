@@ -310,12 +310,16 @@ fn capture_all(
     Vec<(FrameMeta, Vec<u16>)>,
     gazegrasp_hal::carmine::CarmineStats,
 ) {
-    let mut cam = Carmine::new(
-        ReplaySource::new(bytes, 37),
-        vec![0u16; N],
-        config(format, policy),
-    )
-    .unwrap();
+    capture_with(bytes, config(format, policy))
+}
+
+type Captured = (
+    Vec<(FrameMeta, Vec<u16>)>,
+    gazegrasp_hal::carmine::CarmineStats,
+);
+
+fn capture_with(bytes: &[u8], cfg: CarmineConfig) -> Captured {
+    let mut cam = Carmine::new(ReplaySource::new(bytes, 37), vec![0u16; N], cfg).unwrap();
     let mut out = Vec::new();
     let mut buf = vec![0u16; N];
     cam.start_capture().unwrap();
@@ -488,6 +492,23 @@ fn lost_end_or_start_packet_drops_only_that_frame() {
 }
 
 #[test]
+fn far_behind_packet_id_restarts_the_sequence() {
+    let f = DepthFormat::Packed11;
+    let mut p = stream(f, 3);
+    let per_frame = p.len() / 3;
+    // Frame 1's last buffer packet gets an id 0x8000 ahead (a corrupted id):
+    // every later id then looks far behind it.
+    let victim = &mut p[per_frame - 2];
+    let id = u16::from_le_bytes([victim[4], victim[5]]).wrapping_add(0x8000);
+    victim[4..6].copy_from_slice(&id.to_le_bytes());
+    let (frames, stats) = capture_all(&flat(&p), f, IncompletePolicy::Drop);
+    assert_eq!(frames.len(), 2, "frames 2 and 3 are not locked out");
+    assert_eq!(frames[0].1, depth_of(1));
+    assert_eq!(frames[1].1, depth_of(2));
+    assert!(stats.stream.resyncs >= 1);
+}
+
+#[test]
 fn garbage_between_packets_is_skipped() {
     let f = DepthFormat::PsCompressed;
     let p = stream(f, 2);
@@ -571,6 +592,143 @@ fn simulated_depth_image_survives_the_whole_pipeline() {
             // The table's quantisation: at most one shift step above.
             let s = (0..2047u16).find(|&s| t.depth(s) == b).unwrap();
             assert!(b >= a && t.depth(s - 1) < a, "pixel {i}: {a} -> {b}");
+        }
+    }
+}
+
+// ---------------------------------------------------------------------------
+// Robustness: nothing from outside can panic the driver or mix frames.
+
+#[test]
+fn random_bytes_never_panic() {
+    let mut rng = Prng::new(11);
+    let mut bytes: Vec<u8> = (0..200_000).map(|_| rng.next_u32() as u8).collect();
+    // Sprinkle plausible headers so the parser gets past the magic.
+    for k in 0..2000 {
+        let at = (k * 97) % (bytes.len() - 12);
+        bytes[at] = 0x52;
+        bytes[at + 1] = 0x42;
+        bytes[at + 3] = [0x71, 0x72, 0x75][k % 3];
+        bytes[at + 2] = 0;
+    }
+    for f in [DepthFormat::PsCompressed, DepthFormat::Packed11] {
+        let (frames, stats) = capture_all(&bytes, f, IncompletePolicy::Deliver);
+        assert!(stats.parser.packets > 0);
+        for (meta, depth) in &frames {
+            assert_eq!(depth.len(), N);
+            assert_eq!(meta.intrinsics.width, W);
+        }
+    }
+}
+
+#[test]
+fn corrupted_streams_never_mix_frames() {
+    let f = DepthFormat::PsCompressed;
+    let packets = stream(f, 6);
+    let per_frame = packets.len() / 6;
+    let mut frame_ranges = Vec::new();
+    let mut at = 0;
+    for k in 0..6 {
+        let len: usize = packets[k * per_frame..(k + 1) * per_frame]
+            .iter()
+            .map(Vec::len)
+            .sum();
+        frame_ranges.push(at..at + len);
+        at += len;
+    }
+    let clean = flat(&packets);
+    for seed in 0..40 {
+        let mut rng = Prng::new(1000 + seed);
+        let mut bytes = clean.clone();
+        // A corrupted size field can swallow up to `MAX_PACKET` bytes after
+        // the flip, so a frame counts as untouched when no flip lies in it
+        // or in the `MAX_PACKET` bytes before it.
+        const MAX_PACKET: usize = 100;
+        let mut untouched = [true; 6];
+        for _ in 0..3 {
+            let i = rng.below(bytes.len() as u32) as usize;
+            bytes[i] ^= 1 << rng.below(8);
+            for (k, r) in frame_ranges.iter().enumerate() {
+                if i < r.end && i + MAX_PACKET >= r.start {
+                    untouched[k] = false;
+                }
+            }
+        }
+        let cfg = CarmineConfig {
+            max_packet: MAX_PACKET as u16,
+            ..config(f, IncompletePolicy::Deliver)
+        };
+        let (frames, _) = capture_with(&bytes, cfg);
+        // Frames are told apart by their timestamps (frame ids count start
+        // packets, which corruption can add or remove).
+        let mut delivered = [0; 6];
+        for (meta, depth) in &frames {
+            let Some(k) = (0..6).find(|&k| meta.device_time_us == (k as u64 + 1) * 2_000_000 / 60)
+            else {
+                continue; // a corrupted timestamp: a hit frame
+            };
+            if untouched[k] {
+                delivered[k] += 1;
+                assert!(meta.complete, "seed {seed} frame {k}");
+                assert_eq!(depth, &depth_of(k), "seed {seed} frame {k}");
+            }
+            // A frame whose own bytes were flipped may hold wrong pixels: the
+            // protocol has no checksum.
+        }
+        for k in 0..6 {
+            if untouched[k] {
+                assert_eq!(
+                    delivered[k], 1,
+                    "seed {seed}: untouched frame {k} delivered once"
+                );
+            }
+        }
+    }
+}
+
+#[cfg(feature = "std")]
+#[test]
+fn recorder_output_replays_through_the_driver() {
+    use gazegrasp_hal::carmine::record::Recorder;
+    let mut rec = Recorder::new(
+        &ShiftToDepthParams::REFERENCE,
+        DepthFormat::PsCompressed,
+        64,
+    )
+    .unwrap();
+    let images: Vec<Vec<u16>> = (0..3)
+        .map(|k| {
+            (0..N)
+                .map(|i| {
+                    if i % 5 == k {
+                        0
+                    } else {
+                        6000 + (i as u16) * 10 + k as u16 * 500
+                    }
+                })
+                .collect()
+        })
+        .collect();
+    for im in &images {
+        rec.push_depth(im).unwrap();
+    }
+    let (frames, stats) = capture_all(
+        rec.bytes(),
+        DepthFormat::PsCompressed,
+        IncompletePolicy::Deliver,
+    );
+    assert_eq!(frames.len(), 3);
+    assert_eq!(stats.stream.sequence_gaps, 0);
+    let t = ShiftToDepth::new(&ShiftToDepthParams::REFERENCE).unwrap();
+    for (im, (meta, out)) in images.iter().zip(&frames) {
+        assert!(meta.complete);
+        for (&a, &b) in im.iter().zip(out) {
+            if a == 0 {
+                assert_eq!(b, 0);
+            } else {
+                let s = t.shift_for(a).unwrap();
+                assert_eq!(b, t.depth(s), "nearest table depth at or above {a}");
+            }
         }
     }
 }

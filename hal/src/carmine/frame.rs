@@ -5,7 +5,9 @@
 //! consecutive packet ids. Sequence numbers are checked on every depth
 //! packet: a repeated id is a duplicate and ignored; an id behind the
 //! expected one arrived out of order and is ignored (its place was already
-//! counted as lost); an id ahead means packets were lost — the gap is
+//! counted as lost) — unless it is more than [`REORDER_WINDOW`] behind,
+//! which means the count restarted (or an id was corrupted) and the new
+//! sequence is followed; an id ahead means packets were lost — the gap is
 //! counted and the frame in progress is *corrupt*: nothing more is decoded
 //! into it (with PS-compression the data after a gap cannot be placed), so
 //! it holds only its own pixels before the gap and zeros after.
@@ -22,6 +24,10 @@
 
 use super::format::{DepthFormat, ShiftDecoder, ShiftSink};
 use super::packet::{PacketHandler, PacketHeader, TYPE_DEPTH_END, TYPE_DEPTH_START};
+
+/// How far behind the expected id a packet counts as reordered (and is
+/// ignored); farther behind, the sequence restarts there.
+pub const REORDER_WINDOW: u16 = 64;
 
 /// What to do with a frame that lost data.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
@@ -45,8 +51,11 @@ pub struct StreamStats {
     pub packets_lost: u32,
     /// Packets whose id repeated the previous one.
     pub duplicates: u32,
-    /// Packets that arrived behind the sequence.
+    /// Packets that arrived behind the sequence (within
+    /// [`REORDER_WINDOW`]), ignored.
     pub out_of_order: u32,
+    /// Packets far behind the sequence, taken as a new sequence.
+    pub resyncs: u32,
     /// Data packets outside any frame (before the first start packet).
     pub orphan_packets: u32,
     /// Frames delivered complete.
@@ -261,9 +270,15 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> PacketHandler for FrameAsse
             if h.packet_id == last {
                 self.stats.duplicates += 1;
                 return;
-            } else if ahead >= 0x8000 {
+            } else if ahead >= 0x8000 && last.wrapping_sub(h.packet_id) <= REORDER_WINDOW {
                 self.stats.out_of_order += 1;
                 return;
+            } else if ahead >= 0x8000 {
+                // Far behind: the device restarted its count, or an id was
+                // corrupted. Follow the new sequence rather than ignore
+                // everything until the ids catch up.
+                self.stats.resyncs += 1;
+                self.mark_corrupt();
             } else if ahead > 0 {
                 self.stats.sequence_gaps += 1;
                 self.stats.packets_lost += ahead as u32;

@@ -19,6 +19,8 @@ pub mod encode;
 pub mod format;
 pub mod frame;
 pub mod packet;
+#[cfg(feature = "std")]
+pub mod record;
 pub mod replay;
 pub mod shift;
 #[cfg(feature = "usb")]

@@ -195,6 +195,12 @@ impl<T: DatagramTransport> DlrHand<T> {
         &self.targets
     }
 
+    /// True while the driver holds position (after [`Hand::hold`], a reset
+    /// or a watchdog trip, until the next accepted [`Hand::set_targets`]).
+    pub fn is_holding(&self) -> bool {
+        self.holding
+    }
+
     /// The latched fault, if any.
     pub fn fault(&self) -> Option<ErrorKind> {
         self.fault.or(self.comm)
@@ -354,6 +360,46 @@ impl<T: DatagramTransport> Hand for DlrHand<T> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// A transport that records what is sent and never receives.
+    #[derive(Default)]
+    struct Sink {
+        sent: heapless::Vec<[u8; PACKET_LEN], 4>,
+    }
+
+    impl DatagramTransport for Sink {
+        fn send(&mut self, d: &[u8]) -> Result<(), TransportError> {
+            let mut b = [0u8; PACKET_LEN];
+            b.copy_from_slice(d);
+            let _ = self.sent.push(b);
+            Ok(())
+        }
+        fn try_recv(&mut self, _: &mut [u8]) -> Result<Option<usize>, TransportError> {
+            Ok(None)
+        }
+    }
+
+    #[test]
+    fn full_targets_enforce_the_coupling() {
+        let mut hand = DlrHand::new(Sink::default(), DlrConfig::default());
+        let mut full = [[0.0f32; 4]; 5];
+        full[2] = [0.1, 0.5, 0.4, 0.9]; // middle finger, J4 ≠ J3
+        hand.set_full_targets(&full, 1.0).unwrap();
+        assert!(!hand.is_holding());
+        let t = hand.commanded();
+        assert_eq!(
+            &t.position[6..9],
+            &[0.1, 0.5, 0.4],
+            "J3 commanded, J4 follows it"
+        );
+        hand.cycle(Instant::ZERO).unwrap();
+        let c = &hand.transport_mut().sent[0];
+        let middle_j3_deg =
+            f32::from_be_bytes(c[12 + 4 * (6 + 6)..12 + 4 * (6 + 7)].try_into().unwrap());
+        assert!((middle_j3_deg - 0.4f32.to_degrees()).abs() < 1e-4);
+        hand.hold().unwrap();
+        assert!(hand.is_holding());
+    }
 
     #[test]
     fn clamping_to_joint_and_speed_limits() {

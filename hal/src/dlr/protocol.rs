@@ -250,6 +250,64 @@ mod tests {
     }
 
     #[test]
+    fn random_datagrams_decode_or_are_rejected() {
+        let mut rng = gazegrasp_core::rng::Prng::new(3);
+        let mut b = [0u8; PACKET_LEN];
+        let (mut ok, mut bad) = (0, 0);
+        for _ in 0..2000 {
+            b.iter_mut().for_each(|x| *x = rng.next_u32() as u8);
+            match Feedback::decode(&b) {
+                Ok(f) => {
+                    ok += 1;
+                    assert!(f.position.iter().all(|p| p.is_finite()));
+                }
+                Err(e) => {
+                    bad += 1;
+                    assert_eq!(e, DecodeError::NonFinite);
+                }
+            }
+        }
+        // Random floats are NaN/inf with probability 1/256 each; 54 of them.
+        assert!(ok > 0 && bad > 0, "{ok} {bad}");
+        assert_eq!(
+            Feedback::decode(&b[..PACKET_LEN - 1]),
+            Err(DecodeError::Length)
+        );
+    }
+
+    #[test]
+    fn command_round_trip_through_the_wire_layout() {
+        let position: Joints = core::array::from_fn(|i| 0.01 * i as f32);
+        let c = Command {
+            header: Header {
+                packet_number: 9,
+                packet_id: 1,
+                status: 2,
+            },
+            mode: 1.0,
+            enable: [true, false, true, false, true],
+            position,
+            stiffness: [3.0; DOF],
+            damping: [0.5; DOF],
+            velocity: [1.0; DOF],
+            kp: [2.0; DOF],
+            emergency: true,
+        };
+        let b = c.encode();
+        assert_eq!(&b[0..4], &9u32.to_be_bytes());
+        assert_eq!(get(&b, cmd::ENABLE + 1), 0.0);
+        assert_eq!(get(&b, cmd::EMERGENCY), 1.0);
+        for (i, p) in position.iter().enumerate() {
+            let sign = if i % 3 == 0 { -1.0 } else { 1.0 };
+            let w = get(&b, cmd::POSITION + wire_index(i));
+            assert!((w - sign * p.to_degrees()).abs() < 1e-5);
+        }
+        // Second-hand block and reserved words are zero.
+        assert!((cmd::BLOCK..cmd::EMERGENCY).all(|k| get(&b, k) == 0.0));
+        assert!((cmd::EMERGENCY + 1..FLOATS).all(|k| get(&b, k) == 0.0));
+    }
+
+    #[test]
     fn layout_fits_in_250_floats() {
         const { assert!(cmd::EMERGENCY < FLOATS) };
         const { assert!(2 * fb::BLOCK <= FLOATS) };
