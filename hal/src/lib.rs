@@ -19,8 +19,19 @@
 //! error type, so a simple implementation can use it directly. Every trait is
 //! implemented for `&mut T`.
 //!
-//! Features: `std` (host clock, UDP transport of the hand), `usb` (the
-//! Carmine's libusb transport, implies `std`).
+//! Drivers (each implements its trait; both are sans-IO in time, taking
+//! `now` from the caller):
+//! - [`carmine`]: PrimeSense Carmine 1.09 — PS1080 depth formats, the
+//!   shift-to-depth table, packet parsing and frame assembly, calibration
+//!   files, an encoder and recorder for captures, [`carmine::replay`] for
+//!   playing them back, and the libusb transport ([`carmine`]`::usb`).
+//! - [`dlr`]: DLR/HIT II hand — its UDP protocol, limits, the 1 kHz cycle
+//!   (`DlrHand::cycle(now)`, called by the runner every loop) and the
+//!   feedback watchdog.
+//!
+//! Features: `std` (host clock, the hand's UDP transport, the capture
+//! recorder), `usb` (the Carmine's libusb transport; implies `std`; libusb is
+//! built from source by rusb's `vendored` feature).
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]

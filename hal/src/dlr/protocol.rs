@@ -4,18 +4,24 @@
 //! three big-endian `u32` — then 250 big-endian `f32` (1000 bytes).
 //!
 //! Command (float index): per hand a block of 81 — control mode (1 =
-//! position control on), enable[5], position[15], stiffness[15],
-//! damping[15], velocity[15], Kp[15] — the block again for a second hand,
+//! position control on), enable ×5, position ×15, stiffness ×15,
+//! damping ×15, velocity ×15, Kp ×15 — the block again for a second hand,
 //! then the emergency flag (1 = stop), then reserved zeros.
 //!
-//! Feedback: per hand a block of 54 — position[15], torque[15],
-//! velocity[15], enabled[5], brake status, hand config[2], comm status
+//! Feedback: per hand a block of 54 — position ×15, torque ×15,
+//! velocity ×15, enabled ×5, brake status, hand config ×2, comm status
 //! (5 = no hand, 13 = wrong port) — a second-hand copy, then reserved.
 //!
 //! Angles and speeds travel in degrees. On the wire each finger's three
 //! values are in reverse order (J3, J2, J1), and the commanded abduction J1
 //! has its sign flipped (the measured one does not). Flags are 0.0 / 1.0.
 //! Encoding and decoding are pure functions on byte arrays, no I/O.
+//!
+//! The float offsets below follow DOMAIN.md's field order with no padding;
+//! Golem's packet structs themselves could not be checked, so the offsets
+//! are named constants ([`cmd`], [`fb`]) to adjust in one place if a real
+//! controller disagrees. The joint mapping, degrees and the abduction sign
+//! flip match Golem's driver code.
 
 use crate::hand::{DOF, DOF_PER_FINGER, FINGERS, Joints};
 
