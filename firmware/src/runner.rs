@@ -17,6 +17,9 @@ use gazegrasp_hal::camera::{self, DepthCamera, Error as _};
 use gazegrasp_hal::hand::{Error as _, Hand, JointTargets};
 use gazegrasp_hal::time::Clock;
 
+/// Joint speed the runner asks of the hand while following τ, rad/s.
+pub const HAND_SPEED: f32 = 2.0;
+
 /// A backend that can hand out the trajectory of a grasp for execution.
 pub trait Executable: Backend {
     /// τ of grasp `g` as timed waypoints for the arm and hand; `None` when
@@ -262,10 +265,13 @@ where
         start: Instant,
         tau: Vec<Waypoint>,
     ) {
-        // Stream the hand's joints along τ.
-        let t = now.saturating_duration_since(start).as_secs_f32();
-        if let Some(w) = arm::interpolate(&tau, t) {
-            if let Err(e) = self.hand.set_targets(&JointTargets::new(w.joints, 2.0)) {
+        // Send the hand the configuration of the waypoint the arm has passed.
+        let idx = self.arm.waypoint_index().unwrap_or(0);
+        if let Some(w) = tau.get(idx.min(tau.len().saturating_sub(1))) {
+            if let Err(e) = self
+                .hand
+                .set_targets(&JointTargets::new(w.config.to_flat(), HAND_SPEED))
+            {
                 self.stats.device_errors += 1;
                 let _ = self.hand.hold();
                 let _ = self.arm.stop();
@@ -276,7 +282,7 @@ where
             }
         }
         match self.arm.poll_arrived() {
-            Ok(false) => self.busy = Busy::Executing { grasp, start, tau },
+            Ok(false) => self.busy = Busy::Executing { grasp, tau },
             Ok(true) => {
                 let _ = self.controller.handle_execution_done(now, Ok(()));
             }
@@ -337,13 +343,7 @@ where
                     return;
                 };
                 match self.arm.start_trajectory(&tau) {
-                    Ok(()) => {
-                        self.busy = Busy::Executing {
-                            grasp,
-                            start: now,
-                            tau,
-                        }
-                    }
+                    Ok(()) => self.busy = Busy::Executing { grasp, tau },
                     Err(e) => {
                         self.stats.device_errors += 1;
                         let _ = self

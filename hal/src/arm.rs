@@ -96,6 +96,14 @@ pub trait Arm: ErrorType {
     /// The measured pose of the camera in the world, for tagging depth frames.
     fn camera_pose(&mut self) -> Result<Pose, Self::Error>;
 
+    /// While a trajectory runs: the index of the waypoint of τ the arm has
+    /// most recently passed, so the runner can send that waypoint's hand
+    /// configuration. The default reports 0 (the start) until the motion
+    /// ends; arms that know their progress override it.
+    fn waypoint_index(&mut self) -> Result<usize, Self::Error> {
+        Ok(0)
+    }
+
     /// Stops any motion as fast as is safe and holds position.
     fn stop(&mut self) -> Result<(), Self::Error>;
 }
@@ -112,6 +120,9 @@ impl<T: Arm + ?Sized> Arm for &mut T {
     }
     fn camera_pose(&mut self) -> Result<Pose, Self::Error> {
         T::camera_pose(self)
+    }
+    fn waypoint_index(&mut self) -> Result<usize, Self::Error> {
+        T::waypoint_index(self)
     }
     fn stop(&mut self) -> Result<(), Self::Error> {
         T::stop(self)
