@@ -31,17 +31,9 @@ pub trait Executable: Backend {
 #[derive(Clone, Debug, PartialEq)]
 enum Busy {
     Idle,
-    Moving {
-        view: ViewId,
-    },
-    Capturing {
-        view: ViewId,
-    },
-    Executing {
-        grasp: GraspId,
-        start: Instant,
-        tau: Vec<Waypoint>,
-    },
+    Moving { view: ViewId },
+    Capturing { view: ViewId },
+    Executing { grasp: GraspId, tau: Vec<Waypoint> },
 }
 
 /// Counters of what the runner saw.
@@ -214,9 +206,7 @@ where
                 }
             },
             Busy::Capturing { view } => self.progress_capture(now, view),
-            Busy::Executing { grasp, start, tau } => {
-                self.progress_execution(now, grasp, start, tau)
-            }
+            Busy::Executing { grasp, tau } => self.progress_execution(now, grasp, tau),
         }
     }
 
@@ -258,13 +248,7 @@ where
         }
     }
 
-    fn progress_execution(
-        &mut self,
-        now: Instant,
-        grasp: GraspId,
-        start: Instant,
-        tau: Vec<Waypoint>,
-    ) {
+    fn progress_execution(&mut self, now: Instant, grasp: GraspId, tau: Vec<Waypoint>) {
         // Send the hand the configuration of the waypoint the arm has passed.
         let idx = self.arm.waypoint_index().unwrap_or(0);
         if let Some(w) = tau.get(idx.min(tau.len().saturating_sub(1))) {
