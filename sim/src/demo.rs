@@ -9,7 +9,8 @@
 //! on the true shape until they touch it (the judge's closure), and the judge
 //! must accept the result before anything is written. The cloud is the object's
 //! visible surface (no bottom face: it stands on the table) sampled analytically
-//! every 3 mm with exact normals and curvatures.
+//! every 3 mm with exact normals, its curvatures estimated from 1.5 cm
+//! neighbourhoods ([`crate::grasp_features`]) as a camera's cloud would get them.
 //!
 //! `gazegrasp demo --type pinch|power --out FILE` writes the file; the committed
 //! `sim/demos/{pinch,power}.ggd` are its output and a test checks they are
@@ -25,6 +26,8 @@ use parry3d::shape::{Cuboid, Cylinder, SharedShape};
 
 /// Sampling step of the demonstration clouds, m.
 pub const DEMO_SPACING: f32 = 0.003;
+/// Neighbourhood radius of the demonstration clouds' curvature estimates, m.
+pub const DEMO_FEATURE_RADIUS: f32 = 0.015;
 
 /// A training object standing on the table (z = 0).
 #[derive(Clone)]
@@ -65,7 +68,10 @@ pub fn training_object(t: GraspType) -> TrainingObject {
         GraspType::Pinch => {
             let h = PINCH_BOX_HALF;
             let mut cloud = Vec::new();
-            synthetic::box_surface(Vec3::new(0.0, 0.0, h.z), h, DEMO_SPACING, false, |p| cloud.push(p));
+            synthetic::box_surface(Vec3::new(0.0, 0.0, h.z), h, DEMO_SPACING, false, |p| {
+                cloud.push(p)
+            });
+            crate::grasp_features::estimate_curvatures(&mut cloud, DEMO_FEATURE_RADIUS);
             TrainingObject {
                 name: "train_box",
                 shape: SharedShape::new(Cuboid::new(h)),
@@ -77,7 +83,10 @@ pub fn training_object(t: GraspType) -> TrainingObject {
         GraspType::Power => {
             let (r, hgt) = POWER_CYLINDER;
             let mut cloud = Vec::new();
-            synthetic::cylinder_surface(Vec3::zeros(), r, hgt, DEMO_SPACING, false, |p| cloud.push(p));
+            synthetic::cylinder_surface(Vec3::zeros(), r, hgt, DEMO_SPACING, false, |p| {
+                cloud.push(p)
+            });
+            crate::grasp_features::estimate_curvatures(&mut cloud, DEMO_FEATURE_RADIUS);
             // parry's cylinder is along its y axis, centred: stand it up.
             let pose = Pose::from_parts(
                 Vec3::new(0.0, 0.0, hgt / 2.0).into(),
@@ -201,7 +210,12 @@ pub fn record(t: GraspType) -> Result<Recorded, DemoBuildError> {
     let setup = demo_setup(t);
     let judge = Judge::default();
     let world = obj.world();
-    let grasp = judge.close(&world, &setup.world_from_hand, &setup.pre_grasp, &setup.target);
+    let grasp = judge.close(
+        &world,
+        &setup.world_from_hand,
+        &setup.pre_grasp,
+        &setup.target,
+    );
     let traj: gazegrasp_core::hand::Trajectory = gazegrasp_core::hand::Trajectory::reach_to_grasp(
         &gazegrasp_core::hand::Waypoint {
             world_from_hand: setup.world_from_hand,
@@ -220,15 +234,15 @@ pub fn record(t: GraspType) -> Result<Recorded, DemoBuildError> {
     }
     let header = DemoHeader {
         grasp_type: t,
-        object: heapless::String::try_from(obj.name).map_err(|_| DemoBuildError::Encode("name".into()))?,
+        object: heapless::String::try_from(obj.name)
+            .map_err(|_| DemoBuildError::Encode("name".into()))?,
         world_from_hand: setup.world_from_hand,
         grasp,
         pre_grasp: setup.pre_grasp,
         approach: setup.approach,
         points: obj.cloud.len() as u32,
     };
-    let mut contacts: Vec<LinkId> = j.contacts.iter().map(|c| c.link).collect();
-    contacts.sort();
+    let contacts = Judge::contact_links(&j.contacts);
     Ok(Recorded {
         header,
         cloud: obj.cloud,
@@ -240,7 +254,8 @@ pub fn record(t: GraspType) -> Result<Recorded, DemoBuildError> {
 /// Encodes a recorded demonstration as `.ggd` bytes.
 pub fn to_bytes(rec: &Recorded) -> Result<Vec<u8>, DemoBuildError> {
     let mut buf = vec![0u8; 1024 + 64 * rec.cloud.len()];
-    let n = encode(&rec.header, &rec.cloud, &mut buf).map_err(|e| DemoBuildError::Encode(e.to_string()))?;
+    let n = encode(&rec.header, &rec.cloud, &mut buf)
+        .map_err(|e| DemoBuildError::Encode(e.to_string()))?;
     buf.truncate(n);
     Ok(buf)
 }

@@ -8,6 +8,8 @@
 //!
 //! Problem form: minimise `cᵀx` subject to `A_eq x = b_eq`, `A_le x ≤ b_le`,
 //! `x ≥ 0`.
+// Parallel per-link arrays are indexed together; index loops read clearer.
+#![allow(clippy::needless_range_loop)]
 
 /// Outcome of [`solve`].
 #[derive(Clone, Debug, PartialEq)]
@@ -29,7 +31,13 @@ const EPS: f64 = 1e-9;
 
 /// Solves the LP described in the module doc. `a_eq` and `a_le` are row-major,
 /// each row of length `c.len()`.
-pub fn solve(c: &[f64], a_eq: &[Vec<f64>], b_eq: &[f64], a_le: &[Vec<f64>], b_le: &[f64]) -> LpResult {
+pub fn solve(
+    c: &[f64],
+    a_eq: &[Vec<f64>],
+    b_eq: &[f64],
+    a_le: &[Vec<f64>],
+    b_le: &[f64],
+) -> LpResult {
     let n = c.len();
     let m_eq = a_eq.len().min(b_eq.len());
     let m_le = a_le.len().min(b_le.len());
@@ -73,7 +81,11 @@ pub fn solve(c: &[f64], a_eq: &[Vec<f64>], b_eq: &[f64], a_le: &[Vec<f64>], b_le
         .filter(|&(_, &b)| b >= n + m_le)
         .map(|(i, _)| t[i][rhs])
         .sum();
-    let scale = 1.0 + b_eq.iter().chain(b_le.iter()).fold(0.0f64, |a, b| a.max(b.abs()));
+    let scale = 1.0
+        + b_eq
+            .iter()
+            .chain(b_le.iter())
+            .fold(0.0f64, |a, b| a.max(b.abs()));
     if infeas > 1e-7 * scale {
         return LpResult::Infeasible;
     }
@@ -195,12 +207,24 @@ mod tests {
     #[test]
     fn equalities_infeasible_and_unbounded() {
         // min x + y s.t. x + 2y = 4, x − y = 1 → (2, 1).
-        let (x, obj) = optimal(&solve(&[1.0, 1.0], &[vec![1.0, 2.0], vec![1.0, -1.0]], &[4.0, 1.0], &[], &[]));
+        let (x, obj) = optimal(&solve(
+            &[1.0, 1.0],
+            &[vec![1.0, 2.0], vec![1.0, -1.0]],
+            &[4.0, 1.0],
+            &[],
+            &[],
+        ));
         assert!((x[0] - 2.0).abs() < 1e-9 && (x[1] - 1.0).abs() < 1e-9 && (obj - 3.0).abs() < 1e-9);
         // x + y = −1 with x, y ≥ 0 is infeasible.
-        assert_eq!(solve(&[1.0, 1.0], &[vec![1.0, 1.0]], &[-1.0], &[], &[]), LpResult::Infeasible);
+        assert_eq!(
+            solve(&[1.0, 1.0], &[vec![1.0, 1.0]], &[-1.0], &[], &[]),
+            LpResult::Infeasible
+        );
         // min −x s.t. x − y ≤ 1 is unbounded (y grows with x).
-        assert_eq!(solve(&[-1.0, 0.0], &[], &[], &[vec![1.0, -1.0]], &[1.0]), LpResult::Unbounded);
+        assert_eq!(
+            solve(&[-1.0, 0.0], &[], &[], &[vec![1.0, -1.0]], &[1.0]),
+            LpResult::Unbounded
+        );
         // Negative right-hand side of an inequality: −x ≤ −2 means x ≥ 2.
         let (x, _) = optimal(&solve(&[1.0], &[], &[], &[vec![-1.0]], &[-2.0]));
         assert!((x[0] - 2.0).abs() < 1e-9);

@@ -24,6 +24,8 @@
 //!
 //! Wrenches are `w = [f; (p − c) × f / ρ]` with c the centre of mass and ρ the
 //! object's radius about it (DOMAIN.md, after GraspIt! and Dex-Net).
+// Parallel per-link arrays are indexed together; index loops read clearer.
+#![allow(clippy::needless_range_loop)]
 
 use crate::grasp_lp::{LpResult, solve};
 use gazegrasp_core::hand::{
@@ -172,7 +174,9 @@ pub struct Judge {
 }
 
 fn obb_iso(b: &Obb) -> (parry3d::math::Isometry<f32>, Cuboid) {
-    let rot = nalgebra::UnitQuaternion::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(b.axes));
+    let rot = nalgebra::UnitQuaternion::from_rotation_matrix(
+        &nalgebra::Rotation3::from_matrix_unchecked(b.axes),
+    );
     (Pose::from_parts(b.center.into(), rot), Cuboid::new(b.half))
 }
 
@@ -200,17 +204,30 @@ impl Judge {
     /// Executes τ and judges the grasp (see the module doc). `planned` are the
     /// links planned to touch the object at the end of the approach (the links
     /// of F_τ); they may touch it at the first closure waypoint, but not before.
-    pub fn judge(&self, traj: &Trajectory, world: &JudgeWorld<'_>, planned: &[LinkId]) -> Judgement {
+    pub fn judge(
+        &self,
+        traj: &Trajectory,
+        world: &JudgeWorld<'_>,
+        planned: &[LinkId],
+    ) -> Judgement {
         let wps = traj.waypoints();
         let Some(last) = wps.last() else {
-            return self.fail(Verdict::NoContact, "empty trajectory".into(), HandConfig::OPEN);
+            return self.fail(
+                Verdict::NoContact,
+                "empty trajectory".into(),
+                HandConfig::OPEN,
+            );
         };
         let cs = traj.closure_start().min(wps.len() - 1);
         // 1. Approach, through the first closure waypoint.
         for i in 0..=cs {
             let subs = if i == 0 { 1 } else { self.cfg.substeps.max(1) };
             for k in 1..=subs {
-                let s = if i == 0 { 0.0 } else { (i - 1) as f32 + k as f32 / subs as f32 };
+                let s = if i == 0 {
+                    0.0
+                } else {
+                    (i - 1) as f32 + k as f32 / subs as f32
+                };
                 let Some(st) = traj.sample(s) else { continue };
                 let boxes = self.hand.collision_boxes(&st.world_from_hand, &st.config);
                 let at_final = i == cs && k == subs;
@@ -225,12 +242,20 @@ impl Judge {
                         None
                     };
                     if let Some(with) = with {
-                        let v = Verdict::Collision { link, waypoint: i, with };
+                        let v = Verdict::Collision {
+                            link,
+                            waypoint: i,
+                            with,
+                        };
                         let what = match with {
                             Obstacle::Object => "the object",
                             Obstacle::Table => "the table",
                         };
-                        return self.fail(v, format!("{} hit {what} on the approach at waypoint {i}", link.name()), last.config);
+                        return self.fail(
+                            v,
+                            format!("{} hit {what} on the approach at waypoint {i}", link.name()),
+                            last.config,
+                        );
                     }
                 }
             }
@@ -245,7 +270,11 @@ impl Judge {
         if touching.len() < self.cfg.min_contacts {
             return Judgement {
                 verdict: Verdict::NoContact,
-                reason: format!("only {} link(s) touch the object after closure [{}]", touching.len(), names.join(", ")),
+                reason: format!(
+                    "only {} link(s) touch the object after closure [{}]",
+                    touching.len(),
+                    names.join(", ")
+                ),
                 final_config: fin,
                 contacts,
                 force_closure: false,
@@ -305,7 +334,13 @@ impl Judge {
     /// Closes every finger from `open` along the line through `target` (and on
     /// to the limits) until it touches the object or the table; returns the
     /// configuration reached.
-    pub fn close(&self, world: &JudgeWorld<'_>, pose: &Pose, open: &HandConfig, target: &HandConfig) -> HandConfig {
+    pub fn close(
+        &self,
+        world: &JudgeWorld<'_>,
+        pose: &Pose,
+        open: &HandConfig,
+        target: &HandConfig,
+    ) -> HandConfig {
         let mut fin = *open;
         for f in Finger::ALL {
             fin.q[f.index()] = self.close_finger(world, pose, &fin, open, target, f);
@@ -326,7 +361,11 @@ impl Judge {
     ) -> [f32; 3] {
         let i = f.index();
         let o = open.q[i];
-        let mut d = [target.q[i][0] - o[0], target.q[i][1] - o[1], target.q[i][2] - o[2]];
+        let mut d = [
+            target.q[i][0] - o[0],
+            target.q[i][1] - o[1],
+            target.q[i][2] - o[2],
+        ];
         let norm = (d[1] * d[1] + d[2] * d[2]).sqrt();
         if norm < 1e-4 {
             // No planned motion: close both flexion joints equally.
@@ -383,7 +422,12 @@ impl Judge {
     /// object becomes a point contact whose normal points from the hand to the
     /// object. A pad lying flat on a face thus gives a patch of contacts, which
     /// (unlike a single point) resists torsion, as a real finger pad does.
-    pub fn contacts(&self, world: &JudgeWorld<'_>, pose: &Pose, cfg: &HandConfig) -> Vec<JudgeContact> {
+    pub fn contacts(
+        &self,
+        world: &JudgeWorld<'_>,
+        pose: &Pose,
+        cfg: &HandConfig,
+    ) -> Vec<JudgeContact> {
         let boxes = self.hand.collision_boxes(pose, cfg);
         let inv = world.world_from_object.inverse();
         let mut out: Vec<JudgeContact> = Vec::new();
@@ -393,7 +437,9 @@ impl Judge {
             let (iso, _) = obb_iso(b);
             // Quick reject: the box grown by the tolerance must reach the object.
             let grown = Cuboid::new(b.half + Vec3::repeat(tol));
-            if !query::intersection_test(&iso, &grown, &world.world_from_object, world.object).unwrap_or(false) {
+            if !query::intersection_test(&iso, &grown, &world.world_from_object, world.object)
+                .unwrap_or(false)
+            {
                 continue;
             }
             for axis in 0..3 {
@@ -422,7 +468,11 @@ impl Judge {
                             if n.dot(&outward) < 0.0 {
                                 continue;
                             }
-                            out.push(JudgeContact { link, point: q.coords, normal: n });
+                            out.push(JudgeContact {
+                                link,
+                                point: q.coords,
+                                normal: n,
+                            });
                         }
                     }
                 }
@@ -460,7 +510,14 @@ impl Judge {
         }
         let wrench = |f: &Vec3, p: &Vec3| -> [f64; 6] {
             let tau = (p - c).cross(f) / rho;
-            [f.x as f64, f.y as f64, f.z as f64, tau.x as f64, tau.y as f64, tau.z as f64]
+            [
+                f.x as f64,
+                f.y as f64,
+                f.z as f64,
+                tau.x as f64,
+                tau.y as f64,
+                tau.z as f64,
+            ]
         };
         let ws: Vec<[f64; 6]> = forces.iter().map(|(_, f, p)| wrench(f, p)).collect();
         let nv = ws.len();
@@ -468,17 +525,34 @@ impl Judge {
         // normal force ≤ F_max, minimise the total normal force.
         let lift = |g_dir: Vec3, scale: f32| -> Option<(f64, f64)> {
             let weight = -g_dir * (world.mass * self.cfg.gravity * scale);
-            let b = [weight.x as f64, weight.y as f64, weight.z as f64, 0.0, 0.0, 0.0];
+            let b = [
+                weight.x as f64,
+                weight.y as f64,
+                weight.z as f64,
+                0.0,
+                0.0,
+                0.0,
+            ];
             let a_eq: Vec<Vec<f64>> = (0..6).map(|r| ws.iter().map(|w| w[r]).collect()).collect();
             let a_le: Vec<Vec<f64>> = (0..links.len())
-                .map(|ci| forces.iter().map(|(k, _, _)| if *k == ci { 1.0 } else { 0.0 }).collect())
+                .map(|ci| {
+                    forces
+                        .iter()
+                        .map(|(k, _, _)| if *k == ci { 1.0 } else { 0.0 })
+                        .collect()
+                })
                 .collect();
             let b_le = vec![self.cfg.max_normal_force as f64; links.len()];
             match solve(&vec![1.0; nv], &a_eq, &b, &a_le, &b_le) {
                 LpResult::Optimal { x, objective } => {
                     let mut maxf: f64 = 0.0;
                     for ci in 0..links.len() {
-                        let s: f64 = forces.iter().zip(&x).filter(|((k, _, _), _)| *k == ci).map(|(_, v)| *v).sum();
+                        let s: f64 = forces
+                            .iter()
+                            .zip(&x)
+                            .filter(|((k, _, _), _)| *k == ci)
+                            .map(|(_, v)| *v)
+                            .sum();
                         maxf = maxf.max(s);
                     }
                     Some((objective, maxf))
@@ -517,7 +591,11 @@ impl Judge {
             }
         }
         let force_closure = force_closure(&ws);
-        let epsilon = if force_closure { epsilon_estimate(&ws) } else { 0.0 };
+        let epsilon = if force_closure {
+            epsilon_estimate(&ws)
+        } else {
+            0.0
+        };
         Quality {
             lifts,
             force_closure,
@@ -568,8 +646,13 @@ pub fn force_closure(ws: &[[f64; 6]]) -> bool {
         return false;
     }
     let a_eq: Vec<Vec<f64>> = (0..6).map(|r| ws.iter().map(|w| w[r]).collect()).collect();
-    let b_eq: Vec<f64> = (0..6).map(|r| -ws.iter().map(|w| w[r]).sum::<f64>()).collect();
-    matches!(solve(&vec![0.0; n], &a_eq, &b_eq, &[], &[]), LpResult::Optimal { .. })
+    let b_eq: Vec<f64> = (0..6)
+        .map(|r| -ws.iter().map(|w| w[r]).sum::<f64>())
+        .collect();
+    matches!(
+        solve(&vec![0.0; n], &a_eq, &b_eq, &[], &[]),
+        LpResult::Optimal { .. }
+    )
 }
 
 fn rank6(ws: &[[f64; 6]]) -> usize {

@@ -9,5 +9,6 @@
 #![warn(missing_docs)]
 
 pub mod demo;
+pub mod grasp_features;
 pub mod grasp_lp;
 pub mod judge;

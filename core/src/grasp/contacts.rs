@@ -9,6 +9,8 @@
 //! surface normal on the side the link touches: the cloud normal, flipped when
 //! the link sits behind the observed surface (a back-side contact on a thin
 //! surface). F_τ holds the pad normals of the links that have contacts.
+// Parallel per-link arrays are indexed together; index loops read clearer.
+#![allow(clippy::needless_range_loop)]
 
 use super::model::GraspModel;
 use super::planner::{Candidate, GraspError, Planner};
@@ -80,7 +82,9 @@ impl Planner {
         let trajectory = self
             .trajectory(model, &candidate.world_from_hand, &candidate.config)
             .map_err(|_| GraspError::NonFinite)?;
-        let pads = self.hand.pads(&candidate.world_from_hand, &candidate.config);
+        let pads = self
+            .hand
+            .pads(&candidate.world_from_hand, &candidate.config);
         let mut contacts: heapless::Vec<Contact, M> = heapless::Vec::new();
         let mut has = [false; LINKS];
         let r2 = cfg.radius * cfg.radius;
@@ -102,7 +106,11 @@ impl Planner {
                 if toward.dot(&pad.normal) < -0.005 {
                     continue;
                 }
-                let n = if (pad.point - s.p).dot(&s.n) >= 0.0 { s.n } else { -s.n };
+                let n = if (pad.point - s.p).dot(&s.n) >= 0.0 {
+                    s.n
+                } else {
+                    -s.n
+                };
                 let c = Contact {
                     weight: libm::expf(-cfg.lambda * d2),
                     p: s.p,

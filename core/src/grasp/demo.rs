@@ -33,7 +33,9 @@ pub const DEMO_VERSION: u16 = 1;
 const PREFIX: usize = 10;
 
 /// A grasp type: the demonstrated grasp a model is learned from.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, serde::Serialize, serde::Deserialize,
+)]
 pub enum GraspType {
     /// Thumb against one or two fingertips.
     Pinch,
@@ -105,7 +107,9 @@ impl core::fmt::Display for DemoError {
         match self {
             DemoError::Truncated => f.write_str("demonstration file truncated"),
             DemoError::BadMagic => f.write_str("not a demonstration file (bad magic)"),
-            DemoError::UnsupportedVersion(v) => write!(f, "unsupported demonstration format version {v}"),
+            DemoError::UnsupportedVersion(v) => {
+                write!(f, "unsupported demonstration format version {v}")
+            }
             DemoError::BadChecksum => f.write_str("demonstration file checksum mismatch"),
             DemoError::Malformed => f.write_str("demonstration payload malformed"),
             DemoError::BufferTooSmall => f.write_str("output buffer too small"),
@@ -130,7 +134,11 @@ pub fn crc32(bytes: &[u8]) -> u32 {
 
 /// Writes a demonstration into `out`; returns the number of bytes written.
 /// `header.points` is set from `points`.
-pub fn encode(header: &DemoHeader, points: &[SurfacePoint], out: &mut [u8]) -> Result<usize, DemoError> {
+pub fn encode(
+    header: &DemoHeader,
+    points: &[SurfacePoint],
+    out: &mut [u8],
+) -> Result<usize, DemoError> {
     if out.len() < PREFIX + 4 {
         return Err(DemoError::BufferTooSmall);
     }
@@ -195,11 +203,15 @@ impl<'a> Demonstration<'a> {
         }
         let (header, rest): (DemoHeader, &[u8]) =
             postcard::take_from_bytes(&bytes[PREFIX..end]).map_err(|_| DemoError::Malformed)?;
-        let d = Demonstration { header, cloud: rest };
+        let d = Demonstration {
+            header,
+            cloud: rest,
+        };
         let mut n = 0u32;
         let mut r = d.cloud;
         while !r.is_empty() {
-            let (_, t): (SurfacePoint, &[u8]) = postcard::take_from_bytes(r).map_err(|_| DemoError::Malformed)?;
+            let (_, t): (SurfacePoint, &[u8]) =
+                postcard::take_from_bytes(r).map_err(|_| DemoError::Malformed)?;
             r = t;
             n += 1;
         }
@@ -273,12 +285,21 @@ mod tests {
             c[i] ^= 0x40;
             assert!(Demonstration::parse(&c[..n]).is_err(), "byte {i}");
         }
-        assert_eq!(Demonstration::parse(&buf[..n - 1]).unwrap_err(), DemoError::Truncated);
+        assert_eq!(
+            Demonstration::parse(&buf[..n - 1]).unwrap_err(),
+            DemoError::Truncated
+        );
         let mut v = buf;
         v[4] = 9;
-        assert_eq!(Demonstration::parse(&v[..n]).unwrap_err(), DemoError::UnsupportedVersion(9));
+        assert_eq!(
+            Demonstration::parse(&v[..n]).unwrap_err(),
+            DemoError::UnsupportedVersion(9)
+        );
         assert_eq!(Demonstration::parse(&[]).unwrap_err(), DemoError::Truncated);
         let mut small = [0u8; 40];
-        assert_eq!(encode(&header(), &pts, &mut small), Err(DemoError::BufferTooSmall));
+        assert_eq!(
+            encode(&header(), &pts, &mut small),
+            Err(DemoError::BufferTooSmall)
+        );
     }
 }

@@ -60,7 +60,11 @@ impl<'a> SortedGrid<'a> {
         if b.is_empty() {
             return 0;
         }
-        let mut cell = if cell.is_finite() && cell > 1e-4 { cell } else { 0.01 };
+        let mut cell = if cell.is_finite() && cell > 1e-4 {
+            cell
+        } else {
+            0.01
+        };
         let ext = b.max - b.min;
         let m = ext.x.max(ext.y).max(ext.z);
         if m / cell > (MAX_DIM - 2) as f32 {
@@ -166,13 +170,23 @@ mod tests {
     fn box_query_finds_exactly_the_inside_points() {
         let mut rng = crate::rng::Prng::new(11);
         let pts: heapless::Vec<Vec3, 2000> = (0..2000)
-            .map(|_| Vec3::new(rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.0, 0.2)))
+            .map(|_| {
+                Vec3::new(
+                    rng.uniform(-0.1, 0.1),
+                    rng.uniform(-0.1, 0.1),
+                    rng.uniform(0.0, 0.2),
+                )
+            })
             .collect();
         let mut store = [(0u32, 0u32); 2000];
         let mut g = SortedGrid::new(&mut store);
         assert_eq!(g.rebuild(pts.iter().copied(), 0.013), 0);
         for _ in 0..50 {
-            let c = Vec3::new(rng.uniform(-0.12, 0.12), rng.uniform(-0.12, 0.12), rng.uniform(-0.02, 0.22));
+            let c = Vec3::new(
+                rng.uniform(-0.12, 0.12),
+                rng.uniform(-0.12, 0.12),
+                rng.uniform(-0.02, 0.22),
+            );
             let q = Aabb::from_corners(c, c + Vec3::new(0.03, 0.05, 0.02));
             let mut found = 0;
             g.for_each_in(&q, |i| {

@@ -35,8 +35,12 @@ pub mod synthetic;
 
 pub use contacts::{CONTACT_CAPACITY, Contact, ContactConfig, GraspPlan};
 pub use demo::{DemoError, DemoHeader, Demonstration, GraspType};
-pub use model::{ContactKernel, ContactModel, ConfigModel, GraspModel, LearnConfig, LearnError, point_frame};
-pub use planner::{Candidate, GraspError, PlanStats, Planner, PlannerConfig, PlannerWorkspace, Plane};
+pub use model::{
+    ConfigModel, ContactKernel, ContactModel, GraspModel, LearnConfig, LearnError, point_frame,
+};
+pub use planner::{
+    Candidate, GraspError, PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace,
+};
 pub use query::{QueryConfig, QueryDensity, QueryKernel};
 
 #[cfg(test)]

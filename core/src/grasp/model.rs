@@ -16,6 +16,8 @@
 //! from the pre-grasp to the grasp configuration (and a little beyond, as the
 //! fingers would close further on contact), with an isotropic Gaussian in joint
 //! space.
+// Parallel per-link arrays are indexed together; index loops read clearer.
+#![allow(clippy::needless_range_loop)]
 
 use super::demo::{Demonstration, GraspType};
 use crate::hand::{HandConfig, HandModel, LINK_BOXES, LINKS, LinkId};
@@ -160,7 +162,11 @@ impl<const C: usize> ConfigModel<C> {
         if n == 0 {
             return HandConfig::OPEN;
         }
-        let t = if t.is_finite() { t.clamp(0.0, 1.0) } else { 1.0 };
+        let t = if t.is_finite() {
+            t.clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
         let s = t * (n - 1) as f32;
         let i = (libm::floorf(s) as usize).min(n - 1);
         let j = (i + 1).min(n - 1);
@@ -228,7 +234,8 @@ impl<const K: usize, const C: usize> GraspModel<K, C> {
         let pre = pre_grasp.clamped();
         let links = hand.link_poses_world(world_from_hand, &grasp);
         let boxes = hand.collision_boxes(world_from_hand, &grasp);
-        let mut contacts: [ContactModel<K>; LINKS] = core::array::from_fn(|_| ContactModel::empty());
+        let mut contacts: [ContactModel<K>; LINKS] =
+            core::array::from_fn(|_| ContactModel::empty());
         for p in points {
             if !is_finite3(&p.p) || !is_finite3(&p.n) || !p.k1.is_finite() || !p.k2.is_finite() {
                 continue;
@@ -252,7 +259,8 @@ impl<const K: usize, const C: usize> GraspModel<K, C> {
                 }
             }
         }
-        let involved: [bool; LINKS] = core::array::from_fn(|l| contacts[l].total_weight >= cfg.min_link_weight);
+        let involved: [bool; LINKS] =
+            core::array::from_fn(|l| contacts[l].total_weight >= cfg.min_link_weight);
         if !involved.iter().any(|&b| b) {
             return Err(LearnError::NoContacts);
         }
@@ -299,6 +307,8 @@ impl<const K: usize, const C: usize> GraspModel<K, C> {
 
     /// The involved links, ascending.
     pub fn involved_links(&self) -> impl Iterator<Item = LinkId> + '_ {
-        (0..LINKS).filter(|&l| self.involved[l]).map(|l| LinkId(l as u8))
+        (0..LINKS)
+            .filter(|&l| self.involved[l])
+            .map(|l| LinkId(l as u8))
     }
 }

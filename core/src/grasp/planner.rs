@@ -18,11 +18,15 @@
 //!
 //! Every random draw comes from the [`Prng`] passed in; each candidate uses its
 //! own derived stream, so results do not depend on evaluation order.
+// Parallel per-link arrays are indexed together; index loops read clearer.
+#![allow(clippy::needless_range_loop)]
 
 use super::grid::SortedGrid;
 use super::model::GraspModel;
 use super::query::{QueryConfig, QueryDensity, QueryKernel};
-use crate::hand::{HAND_BOXES, HandConfig, HandModel, LINK_BOXES, LINKS, LinkId, Trajectory, Waypoint};
+use crate::hand::{
+    HAND_BOXES, HandConfig, HandModel, LINK_BOXES, LINKS, LinkId, Trajectory, Waypoint,
+};
 use crate::math::{Aabb, Pose, Rot3, Vec3, is_finite3};
 use crate::rng::Prng;
 use crate::surface::SurfacePoint;
@@ -107,7 +111,7 @@ impl Default for PlannerConfig {
     fn default() -> Self {
         PlannerConfig {
             query: QueryConfig::default(),
-            query_samples: 1024,
+            query_samples: 4096,
             stage1_candidates: 0,
             stage1_steps: 24,
             stage2_steps: 24,
@@ -206,8 +210,16 @@ impl<'a> PlannerWorkspace<'a> {
         let mut ks = query_kernels.chunks_mut(per.max(1));
         let mut es = query_entries.chunks_mut(per.max(1));
         let query = core::array::from_fn(|_| {
-            let k: &'a mut [QueryKernel] = if per > 0 { ks.next().unwrap_or(&mut []) } else { &mut [] };
-            let e: &'a mut [(u32, u32)] = if per > 0 { es.next().unwrap_or(&mut []) } else { &mut [] };
+            let k: &'a mut [QueryKernel] = if per > 0 {
+                ks.next().unwrap_or(&mut [])
+            } else {
+                &mut []
+            };
+            let e: &'a mut [(u32, u32)] = if per > 0 {
+                es.next().unwrap_or(&mut [])
+            } else {
+                &mut []
+            };
             QueryDensity::new(k, e)
         });
         PlannerWorkspace {
@@ -234,6 +246,12 @@ pub struct PlanStats {
     pub stage2: usize,
     /// Candidates dropped as invalid after stage two.
     pub rejected: usize,
+    /// … of which for penetrating the cloud.
+    pub rejected_penetration: usize,
+    /// … of which for touching the table.
+    pub rejected_table: usize,
+    /// … of which for too few links touching the cloud.
+    pub rejected_touch: usize,
     /// Energy evaluations.
     pub evaluations: usize,
 }
@@ -282,21 +300,8 @@ impl Planner {
         rng: &mut Prng,
     ) -> Result<PlanStats, GraspError> {
         let mut stats = PlanStats::default();
-        if cloud.len() > ws.cloud.capacity() || cloud.len() > u32::MAX as usize {
-            return Err(GraspError::CloudTooLarge);
-        }
         let seed = rng.next_u64();
-        ws.cloud.rebuild(cloud.iter().map(|p| p.p), self.cfg.grid_cell);
-        let mut any = false;
-        for l in 0..LINKS {
-            if model.involved[l] {
-                let mut r = Prng::derive(seed, &[1, l as u64]);
-                let n = ws.query[l].build(&model.contacts[l], cloud, self.cfg.query_samples, &self.cfg.query, &mut r);
-                any |= n > 0;
-            } else {
-                ws.query[l].clear();
-            }
-        }
+        let any = self.prepare(model, cloud, ws, seed)?;
         if !any || out.is_empty() {
             return Ok(stats);
         }
@@ -330,7 +335,17 @@ impl Planner {
             let q = q.clamped();
             let hand_from_link = self.hand.link_pose(&q, LinkId(link as u8));
             let pose = world_from_link * hand_from_link.inverse();
-            let (pose, q, e) = self.anneal(model, ws, cloud, pose, q, false, self.cfg.stage1_steps, &mut r, &mut stats);
+            let (pose, q, e) = self.anneal(
+                model,
+                ws,
+                cloud,
+                pose,
+                q,
+                false,
+                self.cfg.stage1_steps,
+                &mut r,
+                &mut stats,
+            );
             if let Some(slot) = ws.stage1.get_mut(filled) {
                 *slot = Candidate {
                     world_from_hand: pose,
@@ -356,13 +371,25 @@ impl Planner {
         for i in 0..n2 {
             let c = ws.stage1[i];
             let mut r = Prng::derive(seed, &[3, c.origin as u64]);
-            let (pose, q, e) = self.anneal(model, ws, cloud, c.world_from_hand, c.config, true, self.cfg.stage2_steps, &mut r, &mut stats);
+            let (pose, q, e) = self.anneal(
+                model,
+                ws,
+                cloud,
+                c.world_from_hand,
+                c.config,
+                true,
+                self.cfg.stage2_steps,
+                &mut r,
+                &mut stats,
+            );
             let (approach_hits, approach_table) = self.approach_hits(model, ws, cloud, &pose, &q);
             let touching = self.touching(model, ws, cloud, &pose, &q);
             ws.stage1[i] = Candidate {
                 world_from_hand: pose,
                 config: q,
-                score: e.total - self.cfg.approach_weight * approach_hits as f32 - self.cfg.table_weight * approach_table as f32,
+                score: e.total
+                    - self.cfg.approach_weight * approach_hits as f32
+                    - self.cfg.table_weight * approach_table as f32,
                 contact: e.contact,
                 config_ll: e.config,
                 penetrations: e.penetrations,
@@ -387,6 +414,13 @@ impl Planner {
                 kept += 1;
             } else {
                 stats.rejected += 1;
+                if c.penetrations > self.cfg.max_penetrations {
+                    stats.rejected_penetration += 1;
+                } else if c.table_hits > 0 {
+                    stats.rejected_table += 1;
+                } else if c.touching < need {
+                    stats.rejected_touch += 1;
+                }
             }
         }
         let ranked = &mut ws.stage1[..kept];
@@ -395,6 +429,70 @@ impl Planner {
         out[..n].copy_from_slice(&ranked[..n]);
         stats.candidates = n;
         Ok(stats)
+    }
+
+    /// Indexes `cloud` and builds the query densities of the involved links
+    /// (the first step of [`Planner::plan`]). Returns whether any density is
+    /// non-empty.
+    pub fn prepare<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        cloud: &[SurfacePoint],
+        ws: &mut PlannerWorkspace<'_>,
+        seed: u64,
+    ) -> Result<bool, GraspError> {
+        if cloud.len() > ws.cloud.capacity() || cloud.len() > u32::MAX as usize {
+            return Err(GraspError::CloudTooLarge);
+        }
+        ws.cloud
+            .rebuild(cloud.iter().map(|p| p.p), self.cfg.grid_cell);
+        let mut any = false;
+        for l in 0..LINKS {
+            if model.involved[l] {
+                let mut r = Prng::derive(seed, &[1, l as u64]);
+                let n = ws.query[l].build(
+                    &model.contacts[l],
+                    cloud,
+                    self.cfg.query_samples,
+                    &self.cfg.query,
+                    &mut r,
+                );
+                any |= n > 0;
+            } else {
+                ws.query[l].clear();
+            }
+        }
+        Ok(any)
+    }
+
+    /// The experts at a hand state after [`Planner::prepare`]: returns
+    /// (total, Σ ln Q_L, ln C, cloud points inside the hand, boxes under the
+    /// table). For diagnostics and re-scoring.
+    pub fn evaluate<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        cloud: &[SurfacePoint],
+        ws: &PlannerWorkspace<'_>,
+        pose: &Pose,
+        q: &HandConfig,
+    ) -> (f32, f32, f32, u16, u16) {
+        let e = self.energy(model, ws, cloud, pose, q, true);
+        (e.total, e.contact, e.config, e.penetrations, e.table)
+    }
+
+    /// ln Q_L of one link at a hand state (after [`Planner::prepare`]).
+    pub fn link_log_density<const K: usize, const C: usize>(
+        &self,
+        ws: &PlannerWorkspace<'_>,
+        pose: &Pose,
+        q: &HandConfig,
+        link: LinkId,
+    ) -> f32 {
+        let w = pose * self.hand.link_pose(q, link);
+        match ws.query.get(link.index()) {
+            Some(d) => libm::logf(d.density(&w, &self.cfg.query) + self.cfg.density_floor),
+            None => libm::logf(self.cfg.density_floor),
+        }
     }
 
     /// The log-likelihood experts at a hand state.
@@ -420,7 +518,11 @@ impl Planner {
         let config = -model.config.min_distance2(q) / (2.0 * sc * sc);
         let boxes = self.boxes_from_links(pose, &links);
         let table = self.table_hits(&boxes);
-        let penetrations = if collisions { self.penetrations(ws, cloud, &boxes, u16::MAX) } else { 0 };
+        let penetrations = if collisions {
+            self.penetrations(ws, cloud, &boxes, u16::MAX)
+        } else {
+            0
+        };
         let total = contact + config
             - self.cfg.table_weight * table as f32
             - self.cfg.collision_weight * penetrations as f32;
@@ -433,7 +535,11 @@ impl Planner {
         }
     }
 
-    fn boxes_from_links(&self, pose: &Pose, links: &[Pose; LINKS]) -> [crate::hand::Obb; HAND_BOXES] {
+    fn boxes_from_links(
+        &self,
+        pose: &Pose,
+        links: &[Pose; LINKS],
+    ) -> [crate::hand::Obb; HAND_BOXES] {
         core::array::from_fn(|i| {
             let b = &LINK_BOXES[i];
             crate::hand::Obb::from_frame(&(pose * links[b.link.index()]), b.center, b.half)
@@ -452,7 +558,13 @@ impl Planner {
 
     /// Cloud points strictly inside the boxes (by more than the margin), up to
     /// `cap`.
-    fn penetrations(&self, ws: &PlannerWorkspace<'_>, cloud: &[SurfacePoint], boxes: &[crate::hand::Obb], cap: u16) -> u16 {
+    fn penetrations(
+        &self,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        boxes: &[crate::hand::Obb],
+        cap: u16,
+    ) -> u16 {
         let mut n: u32 = 0;
         let bounds = ws.cloud.bounds();
         for b in boxes {
@@ -500,7 +612,10 @@ impl Planner {
             hits += self.penetrations(ws, cloud, &boxes, 1000) as u32;
             table += self.table_hits(&boxes) as u32;
         }
-        (hits.min(u16::MAX as u32) as u16, table.min(u16::MAX as u32) as u16)
+        (
+            hits.min(u16::MAX as u32) as u16,
+            table.min(u16::MAX as u32) as u16,
+        )
     }
 
     /// Involved links whose pad is within the touch distance of a cloud point.
@@ -522,13 +637,19 @@ impl Planner {
             let c = pads[l].point;
             let d = Vec3::new(r, r, r);
             let mut hit = false;
-            ws.cloud.for_each_in(&Aabb { min: c - d, max: c + d }, |i| {
-                if let Some(p) = cloud.get(i as usize) {
-                    if (p.p - c).norm_squared() <= r * r {
-                        hit = true;
+            ws.cloud.for_each_in(
+                &Aabb {
+                    min: c - d,
+                    max: c + d,
+                },
+                |i| {
+                    if let Some(p) = cloud.get(i as usize) {
+                        if (p.p - c).norm_squared() <= r * r {
+                            hit = true;
+                        }
                     }
-                }
-            });
+                },
+            );
             n += hit as u8;
         }
         n
@@ -579,7 +700,11 @@ impl Planner {
         };
         let mut best = (pose, q, e);
         for s in 0..steps {
-            let f = if steps > 1 { s as f32 / (steps - 1) as f32 } else { 1.0 };
+            let f = if steps > 1 {
+                s as f32 / (steps - 1) as f32
+            } else {
+                1.0
+            };
             let temp = t0 * libm::powf(t1 / t0, f);
             let scale = 1.0 - 0.75 * f;
             let pivot = pose * nalgebra::Point3::from(model.grasp_center);
@@ -605,7 +730,8 @@ impl Planner {
             }
             let ce = self.energy(model, ws, cloud, &cand_pose, &cq, collisions);
             stats.evaluations += 1;
-            let accept = ce.total >= e.total || rng.next_f32() < libm::expf((ce.total - e.total) / temp);
+            let accept =
+                ce.total >= e.total || rng.next_f32() < libm::expf((ce.total - e.total) / temp);
             if accept {
                 pose = cand_pose;
                 q = cq;

@@ -66,8 +66,8 @@ pub struct QueryConfig {
 impl Default for QueryConfig {
     fn default() -> Self {
         QueryConfig {
-            sigma_pos: 0.006,
-            kappa: 45.0,
+            sigma_pos: 0.008,
+            kappa: 20.0,
             sigma_curvature: 10.0,
             umbilic_threshold: 6.0,
             both_sides: true,
@@ -208,7 +208,7 @@ impl<'a> QueryDensity<'a> {
             k.weight *= inv;
             k.cum *= inv;
         }
-        let cell = 6.0 * cfg.sigma_pos;
+        let cell = 5.0 * cfg.sigma_pos;
         let kernels = &self.kernels[..self.len];
         self.grid.rebuild(kernels.iter().map(|k| k.pos), cell);
         self.len
@@ -226,25 +226,31 @@ impl<'a> QueryDensity<'a> {
     }
 
     /// Q_L at a link pose: `Σ_j w_j exp(−|x − x_j|²/2σ_p²) exp(κ(|⟨q, q_j⟩| − 1))`
-    /// over kernels within 3σ_p (in [0, 1]).
+    /// over kernels within 2.5σ_p (in [0, 1]).
     pub fn density(&self, pose: &Pose, cfg: &QueryConfig) -> f32 {
         let x = pose.translation.vector;
         let q = pose.rotation.coords;
-        let r = 3.0 * cfg.sigma_pos;
+        let r = 2.5 * cfg.sigma_pos;
         let r2 = r * r;
         let inv2s2 = 1.0 / (2.0 * cfg.sigma_pos * cfg.sigma_pos);
         let mut sum = 0.0f32;
         let ks = self.kernels();
         let d = Vec3::new(r, r, r);
-        self.grid.for_each_in(&Aabb { min: x - d, max: x + d }, |i| {
-            if let Some(k) = ks.get(i as usize) {
-                let d2 = (k.pos - x).norm_squared();
-                if d2 < r2 {
-                    let dot = q.dot(&k.rot.coords).abs();
-                    sum += k.weight * libm::expf(-d2 * inv2s2 + cfg.kappa * (dot - 1.0));
+        self.grid.for_each_in(
+            &Aabb {
+                min: x - d,
+                max: x + d,
+            },
+            |i| {
+                if let Some(k) = ks.get(i as usize) {
+                    let d2 = (k.pos - x).norm_squared();
+                    if d2 < r2 {
+                        let dot = q.dot(&k.rot.coords).abs();
+                        sum += k.weight * libm::expf(-d2 * inv2s2 + cfg.kappa * (dot - 1.0));
+                    }
                 }
-            }
-        });
+            },
+        );
         sum
     }
 }

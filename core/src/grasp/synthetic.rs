@@ -13,8 +13,18 @@ use crate::surface::{SurfacePoint, any_perpendicular};
 /// Samples the faces of an axis-aligned box centred at `center` with half
 /// extents `half` on a grid of about `spacing`; the bottom face (−z) only when
 /// `bottom` (a box standing on a table shows no bottom).
-pub fn box_surface(center: Vec3, half: Vec3, spacing: f32, bottom: bool, mut f: impl FnMut(SurfacePoint)) {
-    let spacing = if spacing.is_finite() && spacing > 1e-4 { spacing } else { 0.005 };
+pub fn box_surface(
+    center: Vec3,
+    half: Vec3,
+    spacing: f32,
+    bottom: bool,
+    mut f: impl FnMut(SurfacePoint),
+) {
+    let spacing = if spacing.is_finite() && spacing > 1e-4 {
+        spacing
+    } else {
+        0.005
+    };
     for axis in 0..3 {
         for sign in [-1.0f32, 1.0] {
             if axis == 2 && sign < 0.0 && !bottom {
@@ -33,7 +43,13 @@ pub fn box_surface(center: Vec3, half: Vec3, spacing: f32, bottom: bool, mut f: 
                     p[v] += -half[v] + (j as f32 + 0.5) * 2.0 * half[v] / nv as f32;
                     let mut d1 = Vec3::zeros();
                     d1[u] = 1.0;
-                    f(SurfacePoint { p, n, k1: 0.0, k2: 0.0, d1 });
+                    f(SurfacePoint {
+                        p,
+                        n,
+                        k1: 0.0,
+                        k2: 0.0,
+                        d1,
+                    });
                 }
             }
         }
@@ -42,8 +58,19 @@ pub fn box_surface(center: Vec3, half: Vec3, spacing: f32, bottom: bool, mut f: 
 
 /// Samples a vertical cylinder with its base centre at `base`, radius `r` and
 /// height `h`: the side, the top cap, and the bottom cap when `bottom`.
-pub fn cylinder_surface(base: Vec3, r: f32, h: f32, spacing: f32, bottom: bool, mut f: impl FnMut(SurfacePoint)) {
-    let spacing = if spacing.is_finite() && spacing > 1e-4 { spacing } else { 0.005 };
+pub fn cylinder_surface(
+    base: Vec3,
+    r: f32,
+    h: f32,
+    spacing: f32,
+    bottom: bool,
+    mut f: impl FnMut(SurfacePoint),
+) {
+    let spacing = if spacing.is_finite() && spacing > 1e-4 {
+        spacing
+    } else {
+        0.005
+    };
     let na = ((core::f32::consts::TAU * r / spacing) as usize).max(3);
     let nh = ((h / spacing) as usize).max(1);
     for i in 0..na {
@@ -61,7 +88,11 @@ pub fn cylinder_surface(base: Vec3, r: f32, h: f32, spacing: f32, bottom: bool, 
             });
         }
     }
-    let caps: &[(f32, f32)] = if bottom { &[(1.0, 1.0), (-1.0, 0.0)] } else { &[(1.0, 1.0)] };
+    let caps: &[(f32, f32)] = if bottom {
+        &[(1.0, 1.0), (-1.0, 0.0)]
+    } else {
+        &[(1.0, 1.0)]
+    };
     for &(sign, at) in caps {
         let nr = ((r / spacing) as usize).max(1);
         for k in 0..nr {
@@ -85,7 +116,11 @@ pub fn cylinder_surface(base: Vec3, r: f32, h: f32, spacing: f32, bottom: bool, 
 /// Samples a sphere (Fibonacci lattice) of radius `r` at `center` with about
 /// `spacing` between points.
 pub fn sphere_surface(center: Vec3, r: f32, spacing: f32, mut f: impl FnMut(SurfacePoint)) {
-    let spacing = if spacing.is_finite() && spacing > 1e-4 { spacing } else { 0.005 };
+    let spacing = if spacing.is_finite() && spacing > 1e-4 {
+        spacing
+    } else {
+        0.005
+    };
     let n = ((4.0 * core::f32::consts::PI * r * r / (spacing * spacing)) as usize).max(4);
     let golden = core::f32::consts::PI * (3.0 - libm::sqrtf(5.0));
     for i in 0..n {

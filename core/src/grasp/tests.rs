@@ -1,0 +1,195 @@
+//! Planner tests on the committed demonstrations and analytic clouds.
+extern crate std;
+use std::vec;
+use std::vec::Vec;
+
+use super::*;
+use crate::hand::LINKS;
+use crate::math::{Pose, Rot3, Vec3};
+use crate::rng::Prng;
+use crate::surface::SurfacePoint;
+
+pub(crate) const PINCH: &[u8] = include_bytes!("../../../sim/demos/pinch.ggd");
+pub(crate) const POWER: &[u8] = include_bytes!("../../../sim/demos/power.ggd");
+
+pub(crate) struct Buffers {
+    cloud: Vec<(u32, u32)>,
+    qk: Vec<QueryKernel>,
+    qe: Vec<(u32, u32)>,
+    stage1: Vec<Candidate>,
+}
+
+impl Buffers {
+    pub(crate) fn new(points: usize, per_link: usize, stage1: usize) -> Buffers {
+        Buffers {
+            cloud: vec![(0, 0); points],
+            qk: vec![QueryKernel::ZERO; per_link * LINKS],
+            qe: vec![(0, 0); per_link * LINKS],
+            stage1: vec![Candidate::ZERO; stage1],
+        }
+    }
+    pub(crate) fn ws(&mut self) -> PlannerWorkspace<'_> {
+        PlannerWorkspace::new(
+            &mut self.cloud,
+            &mut self.qk,
+            &mut self.qe,
+            &mut self.stage1,
+        )
+    }
+}
+
+fn learn(bytes: &[u8]) -> (GraspModel, Vec<SurfacePoint>, Pose) {
+    let d = Demonstration::parse(bytes).unwrap();
+    let m: GraspModel = GraspModel::learn(&d, &LearnConfig::default()).unwrap();
+    (m, d.points().collect(), d.header.world_from_hand)
+}
+
+fn plan(
+    m: &GraspModel,
+    cloud: &[SurfacePoint],
+    seed: u64,
+    n: usize,
+) -> (Vec<Candidate>, PlanStats) {
+    let mut b = Buffers::new(cloud.len(), 4096, 10 * n);
+    let mut ws = b.ws();
+    let mut out = vec![Candidate::ZERO; n];
+    let planner = Planner::new(PlannerConfig {
+        table: Some(Plane {
+            normal: Vec3::z(),
+            offset: 0.0,
+        }),
+        ..PlannerConfig::default()
+    });
+    let stats = planner
+        .plan(m, cloud, &mut ws, &mut out, &mut Prng::new(seed))
+        .unwrap();
+    out.truncate(stats.candidates);
+    (out, stats)
+}
+
+/// Position (m) and angle (rad) between two hand poses.
+fn pose_error(a: &Pose, b: &Pose) -> (f32, f32) {
+    let d = (a.translation.vector - b.translation.vector).norm();
+    let r = a.rotation.angle_to(&b.rotation);
+    (d, r)
+}
+
+#[test]
+fn demonstrations_learn_expected_links() {
+    let (pinch, _, _) = learn(PINCH);
+    let links: Vec<&str> = pinch.involved_links().map(|l| l.name()).collect();
+    for want in ["thumb.distal", "index.distal", "middle.distal"] {
+        assert!(links.contains(&want), "{links:?}");
+    }
+    assert!(!links.contains(&"little.distal"));
+    let (power, _, _) = learn(POWER);
+    assert!(power.involved_links().count() >= 5);
+    // Contact kernels reproduce the demonstrated link poses: the point frame
+    // composed with the relative pose gives back the link.
+    let d = Demonstration::parse(PINCH).unwrap();
+    let hand = crate::hand::HandModel::default();
+    let links = hand.link_poses_world(&d.header.world_from_hand, &d.header.grasp);
+    let l = crate::hand::LinkId(3);
+    let k = pinch.contacts[l.index()].kernels[0];
+    let pt = d.points().find(|p| {
+        (point_frame(p) * k.point_from_link)
+            .translation
+            .vector
+            .metric_distance(&links[3].translation.vector)
+            < 1e-5
+    });
+    assert!(pt.is_some());
+}
+
+#[test]
+fn top_pinch_grasp_reproduces_the_demonstration() {
+    let (m, cloud, demo) = learn(PINCH);
+    let (c, stats) = plan(&m, &cloud, 1, 300);
+    assert!(stats.candidates > 50, "{stats:?}");
+    // The box is symmetric under a half turn about its vertical axis.
+    let flip = Pose::from_parts(
+        Vec3::zeros().into(),
+        Rot3::from_axis_angle(&Vec3::z_axis(), core::f32::consts::PI),
+    );
+    let top = c[0].world_from_hand;
+    let (d0, r0) = pose_error(&top, &demo);
+    let (d1, r1) = pose_error(&top, &(flip * demo));
+    let (d, r) = if d0 + r0 * 0.05 < d1 + r1 * 0.05 {
+        (d0, r0)
+    } else {
+        (d1, r1)
+    };
+    std::println!(
+        "pinch top score {} err {d} m {} deg; stats {stats:?}",
+        c[0].score,
+        r.to_degrees()
+    );
+    assert!(
+        d < 0.01 && r < 15f32.to_radians(),
+        "{d} m {} deg",
+        r.to_degrees()
+    );
+}
+
+#[test]
+fn same_seed_same_ranking() {
+    let (m, cloud, _) = learn(PINCH);
+    let (a, _) = plan(&m, &cloud, 7, 60);
+    let (b, _) = plan(&m, &cloud, 7, 60);
+    assert_eq!(a, b);
+    let (c, _) = plan(&m, &cloud, 8, 60);
+    assert_ne!(a, c);
+}
+
+#[test]
+fn empty_cloud_is_no_grasp() {
+    let (m, _, _) = learn(PINCH);
+    let (c, stats) = plan(&m, &[], 1, 10);
+    assert!(c.is_empty());
+    assert_eq!(stats.candidates, 0);
+}
+
+#[test]
+#[ignore]
+fn diagnose_demo_pose() {
+    let (m, cloud, demo) = learn(PINCH);
+    let d = Demonstration::parse(PINCH).unwrap();
+    let mut b = Buffers::new(cloud.len(), 4096, 10);
+    let mut ws = b.ws();
+    let planner = Planner::new(PlannerConfig {
+        table: Some(Plane {
+            normal: Vec3::z(),
+            offset: 0.0,
+        }),
+        ..PlannerConfig::default()
+    });
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    std::println!(
+        "demo eval {:?}",
+        planner.evaluate(&m, &cloud, &ws, &demo, &d.header.grasp)
+    );
+    for l in m.involved_links() {
+        std::println!(
+            "  {} lnQ {} kernels {} model kernels {}",
+            l.name(),
+            planner.link_log_density::<96, 24>(&ws, &demo, &d.header.grasp, l),
+            ws.query(l).unwrap().len(),
+            m.contacts[l.index()].kernels.len()
+        );
+    }
+    let (c, stats) = plan(&m, &cloud, 1, 300);
+    std::println!("{stats:?}");
+    for k in c.iter().take(5) {
+        let (dd, r) = pose_error(&k.world_from_hand, &demo);
+        std::println!(
+            "score {} contact {} cfg {} pen {} app {} touch {} err {dd} {}",
+            k.score,
+            k.contact,
+            k.config_ll,
+            k.penetrations,
+            k.approach_hits,
+            k.touching,
+            r.to_degrees()
+        );
+    }
+}

@@ -32,6 +32,8 @@
 //!
 //! Links are numbered [`LinkId`]: 0 is the palm, then proximal, middle and distal
 //! of thumb, index, middle, ring and little.
+// Parallel per-link arrays are indexed together; index loops read clearer.
+#![allow(clippy::needless_range_loop)]
 
 use crate::math::{Point3, Pose, Rot3, Vec3};
 
