@@ -14,6 +14,7 @@
 //! - [`camera`]: pinhole intrinsics with Brown–Conrady distortion.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
+//! - [`views`]: the candidate view set Ξ (34 poses on two hemispheres), `head(Ξ)`.
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -27,3 +28,4 @@ pub mod depth;
 pub mod math;
 pub mod rng;
 pub mod surface;
+pub mod views;

@@ -7,3 +7,8 @@
 //! trial's seed.
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+
+pub mod camera;
+pub mod mesh;
+pub mod objects;
+pub mod scene;
