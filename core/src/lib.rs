@@ -20,6 +20,7 @@
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
 //! - [`grasp`]: the one-shot dexterous grasp planner (findGrasp(Γ, G)): learning
 //!   from one demonstration, query densities, annealing, contacts C.
+//! - [`views`]: the candidate view set Ξ (34 poses on two hemispheres), `head(Ξ)`.
 //! - [`hand`]: the DLR/HIT II hand model, its collision boxes, pads (F_τ) and
 //!   the reach-to-grasp trajectory τ.
 #![no_std]
@@ -41,3 +42,4 @@ pub mod math;
 pub mod nbv;
 pub mod rng;
 pub mod surface;
+pub mod views;

@@ -8,6 +8,10 @@
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod camera;
+pub mod mesh;
+pub mod objects;
+pub mod scene;
 pub mod demo;
 pub mod grasp_features;
 pub mod grasp_lp;
