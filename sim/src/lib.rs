@@ -9,10 +9,10 @@
 #![warn(missing_docs)]
 
 pub mod camera;
-pub mod mesh;
-pub mod objects;
-pub mod scene;
 pub mod demo;
 pub mod grasp_features;
 pub mod grasp_lp;
 pub mod judge;
+pub mod mesh;
+pub mod objects;
+pub mod scene;
