@@ -1,0 +1,594 @@
+//! The evaluation harness behind `gazegrasp eval`: many trials over objects,
+//! trials and strategies, run in parallel, reported like the paper's Table I.
+//!
+//! Determinism: every trial's seed is a pure function of (base seed, object
+//! name, trial index), results are stored by their position in the plan, and
+//! the random baseline of a trial is run after — and with the view budget of
+//! — the nbv run of the same object and trial. So `trials.csv` is the same
+//! whatever the number of worker threads.
+
+use std::fmt::Write as _;
+use std::sync::Mutex;
+use std::sync::atomic::{AtomicUsize, Ordering};
+
+use serde::Serialize;
+
+/// Strategies the evaluation can compare.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord, Serialize)]
+pub enum EvalStrategy {
+    /// The paper's method.
+    Nbv,
+    /// Uniform views under nbv's per-phase budget.
+    Random,
+    /// 7 fixed views, then grasp.
+    Full,
+    /// One view, then grasp.
+    Single,
+}
+
+impl EvalStrategy {
+    /// Command-line name.
+    pub fn name(self) -> &'static str {
+        match self {
+            EvalStrategy::Nbv => "nbv",
+            EvalStrategy::Random => "random",
+            EvalStrategy::Full => "full",
+            EvalStrategy::Single => "single",
+        }
+    }
+
+    /// Parses a command-line name.
+    pub fn parse(s: &str) -> Option<EvalStrategy> {
+        match s {
+            "nbv" => Some(EvalStrategy::Nbv),
+            "random" => Some(EvalStrategy::Random),
+            "full" => Some(EvalStrategy::Full),
+            "single" => Some(EvalStrategy::Single),
+            _ => None,
+        }
+    }
+}
+
+/// One planned trial.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrialSpec {
+    /// Object (scene) name.
+    pub object: String,
+    /// Trial index for this object.
+    pub trial: u32,
+    /// Strategy.
+    pub strategy: EvalStrategy,
+    /// The trial's seed (scene pose, camera noise, controller).
+    pub seed: u64,
+    /// For the random baseline: nbv's (phase 1, phase 2) view counts.
+    pub budget: Option<(u8, u8)>,
+}
+
+/// What a trial produced.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrialOutcome {
+    /// The judge accepted the executed grasp.
+    pub success: bool,
+    /// Phase-1 views.
+    pub views_phase1: u8,
+    /// Phase-2 views.
+    pub views_phase2: u8,
+    /// |V| when the grasp was fixed.
+    pub grasp_views: u8,
+    /// p_collision of the final decision (NaN when none was made).
+    pub p_collision: f32,
+    /// Reject cycles.
+    pub rejections: u8,
+    /// Verdict (`success`, `collision`, `no_contact`, `slip`, `no_grasp`, or
+    /// a failure reason of the controller).
+    pub verdict: String,
+    /// Free-text reason.
+    pub reason: String,
+    /// Wall-clock time of the trial, ms (not part of the determinism).
+    pub trial_ms: f64,
+}
+
+/// A trial and its outcome.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct TrialRecord {
+    /// The plan.
+    pub spec: TrialSpec,
+    /// The result.
+    pub outcome: TrialOutcome,
+}
+
+/// The seed of (object, trial) under `base`: FNV-1a of the name mixed with
+/// the trial index and the base seed.
+pub fn trial_seed(base: u64, object: &str, trial: u32) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for b in object.bytes() {
+        h ^= b as u64;
+        h = h.wrapping_mul(0x0000_0100_0000_01b3);
+    }
+    let mut r = gazegrasp_core::rng::Prng::derive(base, &[h, trial as u64]);
+    r.next_u64()
+}
+
+/// Runs every (object, trial) pair with the given strategies, `jobs` threads
+/// in parallel. `run` runs one trial; `progress` is called after each pair.
+/// Records come back in plan order: objects as given, trials ascending,
+/// strategies in the order given.
+pub fn run_plan<F, P>(
+    objects: &[String],
+    trials: u32,
+    strategies: &[EvalStrategy],
+    base_seed: u64,
+    jobs: usize,
+    run: F,
+    progress: P,
+) -> Vec<TrialRecord>
+where
+    F: Fn(&TrialSpec) -> TrialOutcome + Sync,
+    P: Fn() + Sync,
+{
+    let pairs: Vec<(usize, u32)> = (0..objects.len())
+        .flat_map(|o| (0..trials).map(move |t| (o, t)))
+        .collect();
+    let slots: Vec<Mutex<Vec<TrialRecord>>> =
+        pairs.iter().map(|_| Mutex::new(Vec::new())).collect();
+    let next = AtomicUsize::new(0);
+    let jobs = jobs.max(1).min(pairs.len().max(1));
+    std::thread::scope(|s| {
+        for _ in 0..jobs {
+            s.spawn(|| {
+                loop {
+                    let i = next.fetch_add(1, Ordering::Relaxed);
+                    let Some(&(o, t)) = pairs.get(i) else {
+                        break;
+                    };
+                    let object = &objects[o];
+                    let seed = trial_seed(base_seed, object, t);
+                    let mut nbv_budget: Option<(u8, u8)> = None;
+                    let mut out = Vec::new();
+                    // nbv first, so the random baseline knows its budget.
+                    let mut order: Vec<EvalStrategy> = strategies.to_vec();
+                    order.sort_by_key(|s| (*s != EvalStrategy::Nbv) as u8);
+                    for strategy in order {
+                        let budget = if strategy == EvalStrategy::Random {
+                            nbv_budget
+                        } else {
+                            None
+                        };
+                        let spec = TrialSpec {
+                            object: object.clone(),
+                            trial: t,
+                            strategy,
+                            seed,
+                            budget,
+                        };
+                        let outcome = run(&spec);
+                        if strategy == EvalStrategy::Nbv {
+                            nbv_budget = Some((outcome.views_phase1, outcome.views_phase2));
+                        }
+                        out.push(TrialRecord { spec, outcome });
+                    }
+                    // Back to the caller's strategy order.
+                    out.sort_by_key(|r| strategies.iter().position(|s| *s == r.spec.strategy));
+                    if let Ok(mut slot) = slots[i].lock() {
+                        *slot = out;
+                    }
+                    progress();
+                }
+            });
+        }
+    });
+    slots
+        .into_iter()
+        .flat_map(|m| m.into_inner().unwrap_or_default())
+        .collect()
+}
+
+/// `trials.csv`: one row a trial. Times are the only non-deterministic
+/// column and come last.
+pub fn trials_csv(records: &[TrialRecord], with_times: bool) -> String {
+    let mut s = String::from(
+        "object,trial,strategy,seed,views_phase1,views_phase2,grasp_views,p_collision,rejections,success,verdict,reason",
+    );
+    if with_times {
+        s.push_str(",trial_ms");
+    }
+    s.push('\n');
+    for r in records {
+        let o = &r.outcome;
+        let p = if o.p_collision.is_finite() {
+            format!("{:.6}", o.p_collision)
+        } else {
+            String::new()
+        };
+        let _ = write!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            csv_field(&r.spec.object),
+            r.spec.trial,
+            r.spec.strategy.name(),
+            r.spec.seed,
+            o.views_phase1,
+            o.views_phase2,
+            o.grasp_views,
+            p,
+            o.rejections,
+            o.success as u8,
+            csv_field(&o.verdict),
+            csv_field(&o.reason)
+        );
+        if with_times {
+            let _ = write!(s, ",{:.1}", o.trial_ms);
+        }
+        s.push('\n');
+    }
+    s
+}
+
+fn csv_field(s: &str) -> String {
+    if s.contains([',', '"', '\n']) {
+        format!("\"{}\"", s.replace('"', "\"\""))
+    } else {
+        s.to_string()
+    }
+}
+
+/// Per-strategy aggregate.
+#[derive(Clone, Debug, Default, PartialEq, Serialize)]
+pub struct StrategySummary {
+    /// Trials run.
+    pub trials: usize,
+    /// Fraction judged successful.
+    pub success_rate: f64,
+    /// Mean |V| when the grasp was fixed.
+    pub grasp_views: f64,
+    /// Mean p_collision over trials that reached a decision.
+    pub mean_p_collision: f64,
+    /// Mean phase-1 views.
+    pub views_phase1: f64,
+    /// Mean phase-2 views.
+    pub views_phase2: f64,
+}
+
+fn mean(xs: impl Iterator<Item = f64>) -> f64 {
+    let (mut s, mut n) = (0.0, 0usize);
+    for x in xs {
+        s += x;
+        n += 1;
+    }
+    if n == 0 { f64::NAN } else { s / n as f64 }
+}
+
+/// Aggregates the records of one strategy (optionally one object).
+pub fn summarise(
+    records: &[TrialRecord],
+    strategy: EvalStrategy,
+    object: Option<&str>,
+) -> StrategySummary {
+    let rs: Vec<&TrialRecord> = records
+        .iter()
+        .filter(|r| r.spec.strategy == strategy && object.is_none_or(|o| r.spec.object == o))
+        .collect();
+    StrategySummary {
+        trials: rs.len(),
+        success_rate: mean(rs.iter().map(|r| r.outcome.success as u8 as f64)),
+        grasp_views: mean(rs.iter().map(|r| r.outcome.grasp_views as f64)),
+        mean_p_collision: mean(
+            rs.iter()
+                .filter(|r| r.outcome.p_collision.is_finite())
+                .map(|r| r.outcome.p_collision as f64),
+        ),
+        views_phase1: mean(rs.iter().map(|r| r.outcome.views_phase1 as f64)),
+        views_phase2: mean(rs.iter().map(|r| r.outcome.views_phase2 as f64)),
+    }
+}
+
+/// The objects in plan order, without repeats.
+pub fn objects_of(records: &[TrialRecord]) -> Vec<String> {
+    let mut v: Vec<String> = Vec::new();
+    for r in records {
+        if !v.contains(&r.spec.object) {
+            v.push(r.spec.object.clone());
+        }
+    }
+    v
+}
+
+fn fmt_rate(x: f64) -> String {
+    if x.is_nan() {
+        "–".into()
+    } else {
+        format!("{x:.2}")
+    }
+}
+
+fn fmt_p(x: f64) -> String {
+    if x.is_nan() {
+        "–".into()
+    } else {
+        format!("{x:.4}")
+    }
+}
+
+/// `table1.md`, laid out like the paper's Table I.
+pub fn table1_md(records: &[TrialRecord], strategies: &[EvalStrategy]) -> String {
+    let mut s = String::from("# Trial results (laid out like Table I of Arruda et al. 2016)\n\n");
+    let _ = write!(s, "| object | phase 1 views | phase 2 views |");
+    for st in strategies {
+        let _ = write!(s, " success {} |", st.name());
+    }
+    for st in strategies {
+        let _ = write!(s, " p_collision {} |", st.name());
+    }
+    s.push_str(" grasp views (t of Γ_t) |\n|---|---|---|");
+    for _ in 0..2 * strategies.len() {
+        s.push_str("---|");
+    }
+    s.push_str("---|\n");
+    let lead = strategies.first().copied().unwrap_or(EvalStrategy::Nbv);
+    for obj in objects_of(records) {
+        let l = summarise(records, lead, Some(&obj));
+        let _ = write!(
+            s,
+            "| {obj} | {} | {} |",
+            fmt_rate(l.views_phase1),
+            fmt_rate(l.views_phase2)
+        );
+        for st in strategies {
+            let _ = write!(
+                s,
+                " {} |",
+                fmt_rate(summarise(records, *st, Some(&obj)).success_rate)
+            );
+        }
+        for st in strategies {
+            let _ = write!(
+                s,
+                " {} |",
+                fmt_p(summarise(records, *st, Some(&obj)).mean_p_collision)
+            );
+        }
+        let _ = writeln!(s, " {} |", fmt_rate(l.grasp_views));
+    }
+    let _ = write!(s, "| **overall** | | |");
+    for st in strategies {
+        let _ = write!(
+            s,
+            " **{}** |",
+            fmt_rate(summarise(records, *st, None).success_rate)
+        );
+    }
+    for st in strategies {
+        let _ = write!(
+            s,
+            " {} |",
+            fmt_p(summarise(records, *st, None).mean_p_collision)
+        );
+    }
+    let _ = writeln!(
+        s,
+        " **{}** |",
+        fmt_rate(summarise(records, lead, None).grasp_views)
+    );
+    s.push_str(
+        "\nPhase view counts and grasp views are those of the first strategy listed; the random \
+         baseline is held to nbv's per-phase view counts on the same object and trial.\n\
+         Paper (real robot): nbv 0.804, random 0.643, 4.92 grasp views.\n",
+    );
+    s
+}
+
+/// `summary.json`.
+pub fn summary_json(
+    records: &[TrialRecord],
+    strategies: &[EvalStrategy],
+    elapsed_s: f64,
+) -> serde_json::Value {
+    let mut m = serde_json::Map::new();
+    for st in strategies {
+        let sm = summarise(records, *st, None);
+        m.insert(
+            st.name().into(),
+            serde_json::json!({
+                "trials": sm.trials,
+                "success_rate": finite_or_null(sm.success_rate),
+                "grasp_views": finite_or_null(sm.grasp_views),
+                "mean_p_collision": finite_or_null(sm.mean_p_collision),
+                "views_phase1": finite_or_null(sm.views_phase1),
+                "views_phase2": finite_or_null(sm.views_phase2),
+            }),
+        );
+    }
+    serde_json::json!({ "strategies": m, "elapsed_s": elapsed_s })
+}
+
+fn finite_or_null(x: f64) -> serde_json::Value {
+    if x.is_finite() {
+        serde_json::json!(x)
+    } else {
+        serde_json::Value::Null
+    }
+}
+
+/// `success.svg`: per-object success rate per strategy, grouped bars like the
+/// paper's Fig. 8. Text is drawn by the SVG viewer, so no font files are
+/// needed.
+pub fn success_svg(records: &[TrialRecord], strategies: &[EvalStrategy]) -> Result<String, String> {
+    use plotters::prelude::*;
+    let objects = objects_of(records);
+    let mut out = String::new();
+    {
+        let width = (120 + 60 * objects.len().max(1)) as u32;
+        let root = SVGBackend::with_string(&mut out, (width, 420)).into_drawing_area();
+        root.fill(&WHITE).map_err(|e| e.to_string())?;
+        let n = objects.len().max(1) as u32;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Grasp success rate per object", ("sans-serif", 20))
+            .margin(10)
+            .x_label_area_size(90)
+            .y_label_area_size(50)
+            .build_cartesian_2d((0u32..n).into_segmented(), 0f64..1.05f64)
+            .map_err(|e| e.to_string())?;
+        let names = objects.clone();
+        chart
+            .configure_mesh()
+            .disable_x_mesh()
+            .y_desc("success rate")
+            .x_labels(objects.len().max(1))
+            .x_label_formatter(&|v| match v {
+                SegmentValue::CenterOf(i) | SegmentValue::Exact(i) => {
+                    names.get(*i as usize).cloned().unwrap_or_default()
+                }
+                SegmentValue::Last => String::new(),
+            })
+            .x_label_style(
+                ("sans-serif", 12)
+                    .into_font()
+                    .transform(FontTransform::Rotate90),
+            )
+            .draw()
+            .map_err(|e| e.to_string())?;
+        let palette = [
+            RGBColor(84, 39, 143),
+            RGBColor(230, 97, 1),
+            RGBColor(27, 158, 119),
+            RGBColor(117, 112, 179),
+        ];
+        let k = strategies.len().max(1) as f64;
+        for (si, st) in strategies.iter().enumerate() {
+            let color = palette[si % palette.len()];
+            let bars: Vec<_> = objects
+                .iter()
+                .enumerate()
+                .map(|(oi, obj)| {
+                    let rate = summarise(records, *st, Some(obj)).success_rate;
+                    let rate = if rate.is_finite() { rate } else { 0.0 };
+                    (oi as u32, rate)
+                })
+                .collect();
+            chart
+                .draw_series(bars.iter().map(|&(oi, rate)| {
+                    let x0 = SegmentValue::Exact(oi);
+                    let x1 = SegmentValue::Exact(oi + 1);
+                    // Split each segment into one slot per strategy.
+                    let mut r = Rectangle::new([(x0, 0.0), (x1, rate)], color.filled());
+                    r.set_margin(
+                        0,
+                        0,
+                        (4.0 + 50.0 * si as f64 / k) as u32,
+                        (4.0 + 50.0 * (k - 1.0 - si as f64) / k) as u32,
+                    );
+                    r
+                }))
+                .map_err(|e| e.to_string())?
+                .label(st.name())
+                .legend(move |(x, y)| {
+                    Rectangle::new([(x, y - 5), (x + 10, y + 5)], color.filled())
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| e.to_string())?;
+        root.present().map_err(|e| e.to_string())?;
+    }
+    Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn fake(spec: &TrialSpec) -> TrialOutcome {
+        // A deterministic outcome from the seed; random "fails" more.
+        let mut r = gazegrasp_core::rng::Prng::new(spec.seed ^ spec.strategy as u64);
+        let p1 = 2 + r.below(3) as u8;
+        let (v1, v2) = match (spec.strategy, spec.budget) {
+            (EvalStrategy::Random, Some(b)) => b,
+            _ => (p1, 1 + r.below(3) as u8),
+        };
+        TrialOutcome {
+            success: r.next_f32()
+                < if spec.strategy == EvalStrategy::Nbv {
+                    0.8
+                } else {
+                    0.6
+                },
+            views_phase1: v1,
+            views_phase2: v2,
+            grasp_views: v1,
+            p_collision: r.next_f32(),
+            rejections: 0,
+            verdict: "success".into(),
+            reason: "a, \"quoted\"".into(),
+            trial_ms: 1.0,
+        }
+    }
+
+    #[test]
+    fn plan_is_identical_for_any_job_count() {
+        let objs: Vec<String> = ["mug1", "coke", "rennie"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let st = [EvalStrategy::Random, EvalStrategy::Nbv];
+        let a = run_plan(&objs, 3, &st, 7, 1, fake, || {});
+        let b = run_plan(&objs, 3, &st, 7, 4, fake, || {});
+        assert_eq!(trials_csv(&a, false), trials_csv(&b, false));
+        assert_eq!(a.len(), 18);
+        // Caller's strategy order is kept; random carries nbv's budget.
+        assert_eq!(a[0].spec.strategy, EvalStrategy::Random);
+        assert_eq!(
+            a[0].spec.budget,
+            Some((a[1].outcome.views_phase1, a[1].outcome.views_phase2))
+        );
+        assert_eq!(
+            (a[0].outcome.views_phase1, a[0].outcome.views_phase2),
+            (a[1].outcome.views_phase1, a[1].outcome.views_phase2)
+        );
+    }
+
+    #[test]
+    fn seeds_depend_on_object_and_trial_only() {
+        assert_eq!(trial_seed(1, "mug1", 0), trial_seed(1, "mug1", 0));
+        assert_ne!(trial_seed(1, "mug1", 0), trial_seed(1, "mug1", 1));
+        assert_ne!(trial_seed(1, "mug1", 0), trial_seed(1, "coke", 0));
+        assert_ne!(trial_seed(1, "mug1", 0), trial_seed(2, "mug1", 0));
+    }
+
+    #[test]
+    fn table_and_summary_agree_with_the_csv() {
+        let objs: Vec<String> = ["mug1", "coke"].iter().map(|s| s.to_string()).collect();
+        let st = [EvalStrategy::Nbv, EvalStrategy::Random];
+        let recs = run_plan(&objs, 4, &st, 3, 2, fake, || {});
+        let csv = trials_csv(&recs, false);
+        // Recount the successes from the CSV text.
+        let mut succ = [0usize; 2];
+        let mut n = [0usize; 2];
+        let mut rdr = csv.lines().skip(1);
+        for line in &mut rdr {
+            let cols: Vec<&str> = line.split(',').collect();
+            let i = if cols[2] == "nbv" { 0 } else { 1 };
+            n[i] += 1;
+            succ[i] += (cols[9] == "1") as usize;
+        }
+        let js = summary_json(&recs, &st, 1.0);
+        for (i, name) in ["nbv", "random"].iter().enumerate() {
+            let rate = js["strategies"][name]["success_rate"].as_f64().unwrap();
+            assert!((rate - succ[i] as f64 / n[i] as f64).abs() < 1e-12);
+            assert_eq!(
+                js["strategies"][name]["trials"].as_u64().unwrap() as usize,
+                n[i]
+            );
+        }
+        let md = table1_md(&recs, &st);
+        let overall = format!("**{:.2}**", succ[0] as f64 / n[0] as f64);
+        assert!(md.contains(&overall), "{md}");
+        assert!(md.contains("| mug1 |") && md.contains("| coke |"));
+        // The quoted reason survives as one CSV field.
+        assert!(csv.contains("\"a, \"\"quoted\"\"\""));
+        let svg = success_svg(&recs, &st).unwrap();
+        assert!(svg.starts_with("<svg") && svg.contains("mug1") && svg.contains("random"));
+    }
+}
