@@ -14,6 +14,7 @@
 //! - [`camera`]: pinhole intrinsics with Brown–Conrady distortion.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
+//! - [`perception`]: depth frame → segmented(γ) → Γ ⊎ segmented(γ) → features.
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -25,5 +26,6 @@
 pub mod camera;
 pub mod depth;
 pub mod math;
+pub mod perception;
 pub mod rng;
 pub mod surface;

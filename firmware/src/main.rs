@@ -15,7 +15,26 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
-enum Command {}
+enum Command {
+    /// Benchmarks of the core's stages.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchWhat {
+    /// Back-projection, segmentation, merge and features for one 640×480 frame.
+    Perception {
+        /// Repetitions (the median is reported).
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
+}
 
 fn main() -> std::process::ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
@@ -25,7 +44,11 @@ fn main() -> std::process::ExitCode {
             println!("gazegrasp: no command given; see --help");
             Ok(())
         }
-        Some(c) => match c {},
+        Some(c) => match c {
+            Command::Bench { what } => match what {
+                BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
+            },
+        },
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
