@@ -5,7 +5,7 @@
 //!
 //! 1. [`backproject`]: the depth frame becomes an organised grid of world-frame
 //!    points γ ([`Scan`]), with lens distortion removed.
-//! 2. [`segment`]: `segmented(γ)` — RANSAC + least-squares table plane, points
+//! 2. [`mod@segment`]: `segmented(γ)` — RANSAC + least-squares table plane, points
 //!    above it inside the workspace crop box ([`Label`] per grid slot).
 //! 3. [`cloud`]: `Γ ⊎ segmented(γ)` — voxel-grid union into the fixed-capacity
 //!    [`ObjectCloud`], remembering the views that saw each point.
