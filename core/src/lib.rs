@@ -18,6 +18,7 @@
 //! - [`console`]: the operator's line protocol, parsed and answered without a heap.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
+//! - [`views`]: the candidate view set Ξ (34 poses on two hemispheres), `head(Ξ)`.
 //! - [`hand`]: the DLR/HIT II hand model, its collision boxes, pads (F_τ) and
 //!   the reach-to-grasp trajectory τ.
 //! - [`perception`]: depth frame → segmented(γ) → Γ ⊎ segmented(γ) → features.
@@ -40,3 +41,4 @@ pub mod nbv;
 pub mod perception;
 pub mod rng;
 pub mod surface;
+pub mod views;
