@@ -18,6 +18,24 @@ struct Cli {
 enum Command {
     /// Record a grasp demonstration on its training object (.ggd file).
     Demo(cmd::demo::DemoArgs),
+    /// Benchmarks of the core's stages.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchWhat {
+    /// Back-projection, segmentation, merge and features for one 640×480 frame.
+    Perception {
+        /// Repetitions (the median is reported).
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -30,6 +48,9 @@ fn main() -> std::process::ExitCode {
         }
         Some(c) => match c {
             Command::Demo(a) => cmd::demo::run(&a),
+            Command::Bench { what } => match what {
+                BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
+            },
         },
     };
     match result {
