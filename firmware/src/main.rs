@@ -15,7 +15,10 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
-enum Command {}
+enum Command {
+    /// List the built-in scenes (the paper's 14 objects) with their sizes.
+    Scenes(cmd::scenes::ScenesArgs),
+}
 
 fn main() -> std::process::ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
@@ -25,7 +28,9 @@ fn main() -> std::process::ExitCode {
             println!("gazegrasp: no command given; see --help");
             Ok(())
         }
-        Some(c) => match c {},
+        Some(c) => match c {
+            Command::Scenes(a) => cmd::scenes::run(&a),
+        },
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,
