@@ -21,6 +21,7 @@
 //! - [`views`]: the candidate view set Ξ (34 poses on two hemispheres), `head(Ξ)`.
 //! - [`hand`]: the DLR/HIT II hand model, its collision boxes, pads (F_τ) and
 //!   the reach-to-grasp trajectory τ.
+//! - [`perception`]: depth frame → segmented(γ) → Γ ⊎ segmented(γ) → features.
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -37,6 +38,7 @@ pub mod depth;
 pub mod hand;
 pub mod math;
 pub mod nbv;
+pub mod perception;
 pub mod rng;
 pub mod surface;
 pub mod views;
