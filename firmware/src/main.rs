@@ -18,6 +18,8 @@ struct Cli {
 enum Command {
     /// Record a grasp demonstration on its training object (.ggd file).
     Demo(cmd::demo::DemoArgs),
+    /// List the built-in scenes (the paper's 14 objects) with their sizes.
+    Scenes(cmd::scenes::ScenesArgs),
     /// Benchmarks of the core's stages.
     Bench {
         #[command(subcommand)]
@@ -48,6 +50,7 @@ fn main() -> std::process::ExitCode {
         }
         Some(c) => match c {
             Command::Demo(a) => cmd::demo::run(&a),
+            Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Bench { what } => match what {
                 BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
             },

@@ -1,3 +1,4 @@
 //! One module per subcommand.
 pub mod bench_perception;
 pub mod demo;
+pub mod scenes;
