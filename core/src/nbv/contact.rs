@@ -16,21 +16,12 @@
 //! the normal of the surface the planner assumes the link touches, oriented
 //! toward that link (for a link behind a thin one-sided cloud it is the
 //! cloud's normal reversed); the switch (1 − sign(f_rᵀ n_i))/2 is 1 for links
-//! whose pad faces the surface, ½ for a perpendicular pad, 0 otherwise.
+//! whose pad faces the surface, ½ for a perpendicular pad, 0 otherwise. The
+//! contacts are the planner's ([`crate::grasp::Contact`]); f_r are the outward
+//! pad normals of the links in contact ([`crate::hand::Pad`]).
 
+pub use crate::grasp::Contact;
 use crate::math::Vec3;
-
-/// One planned contact c_i = (w_i, p_i, n_i).
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct Contact {
-    /// Weight w_i: relevance to the grasp (falls off with distance from the
-    /// planned finger position).
-    pub w: f32,
-    /// Location p_i, world frame.
-    pub p: Vec3,
-    /// Unit surface normal n_i, oriented toward the contacting link.
-    pub n: Vec3,
-}
 
 /// Eq 2: θ_ki for a camera centred at `eye` observing contact `c`.
 pub fn theta(eye: &Vec3, c: &Contact) -> f32 {
@@ -80,7 +71,7 @@ pub fn u1(eye: &Vec3, contacts: &[Contact], finger_normals: &[Vec3], z: &[f32]) 
         .enumerate()
         .map(|(i, c)| {
             let zi = z.get(i).copied().unwrap_or(core::f32::consts::FRAC_PI_2);
-            c.w * theta(eye, c).max(zi) * facing_links(finger_normals, &c.n)
+            c.weight * theta(eye, c).max(zi) * facing_links(finger_normals, &c.n)
         })
         .sum()
 }
@@ -92,9 +83,10 @@ mod tests {
 
     fn c(w: f32, p: Vec3, n: Vec3) -> Contact {
         Contact {
-            w,
+            weight: w,
             p,
             n: n.normalize(),
+            link: crate::hand::LinkId(1),
         }
     }
 

@@ -16,6 +16,7 @@
 //! members of the set (Λ_object or Λc) count toward u2; all cells occlude.
 
 use crate::camera::Intrinsics;
+use crate::hand::Obb;
 use crate::math::{Aabb, Pose, Vec3};
 
 use super::gain::GainTable;
@@ -300,27 +301,27 @@ impl<'a> VoxelBlock<'a> {
     }
 
     /// Marks (or unmarks) every cell whose centre lies in the oriented box
-    /// `world_from_box` × [−half, half].
-    pub fn mark_obb(&mut self, world_from_box: &Pose, half: &Vec3, on: bool) {
-        // Bounding box of the OBB in world coordinates.
-        let r = world_from_box.rotation.to_rotation_matrix();
-        let m = r.matrix();
+    /// `b` (a hand collision box, say).
+    pub fn mark_obb(&mut self, b: &Obb, on: bool) {
+        if !b.is_finite() {
+            return;
+        }
+        // World-axis half extents of the box.
+        let m = &b.axes;
+        let h = &b.half;
         let ext = Vec3::new(
-            m[(0, 0)].abs() * half.x + m[(0, 1)].abs() * half.y + m[(0, 2)].abs() * half.z,
-            m[(1, 0)].abs() * half.x + m[(1, 1)].abs() * half.y + m[(1, 2)].abs() * half.z,
-            m[(2, 0)].abs() * half.x + m[(2, 1)].abs() * half.y + m[(2, 2)].abs() * half.z,
+            m[(0, 0)].abs() * h.x + m[(0, 1)].abs() * h.y + m[(0, 2)].abs() * h.z,
+            m[(1, 0)].abs() * h.x + m[(1, 1)].abs() * h.y + m[(1, 2)].abs() * h.z,
+            m[(2, 0)].abs() * h.x + m[(2, 1)].abs() * h.y + m[(2, 2)].abs() * h.z,
         );
-        let c = world_from_box.translation.vector;
-        let lo = self.cell_of(&(c - ext));
-        let hi = self.cell_of(&(c + ext));
+        let lo = self.cell_of(&(b.center - ext));
+        let hi = self.cell_of(&(b.center + ext));
         let [nx, ny, nz] = self.dims;
-        let inv = world_from_box.inverse();
         for k in lo[2].max(0)..=hi[2].min(nz as i64 - 1) {
             for j in lo[1].max(0)..=hi[1].min(ny as i64 - 1) {
                 for i in lo[0].max(0)..=hi[0].min(nx as i64 - 1) {
                     let p = self.center(i as u32, j as u32, k as u32);
-                    let q = inv.transform_point(&p.into());
-                    if q.x.abs() <= half.x && q.y.abs() <= half.y && q.z.abs() <= half.z {
+                    if b.contains(&p) {
                         if let Some(idx) = self.index(i, j, k) {
                             if on {
                                 self.cells[idx].mark |= 1;
@@ -681,11 +682,8 @@ mod tests {
             }
         }
         // Mark only the bottom half: hidden behind the occupied layer.
-        b.mark_obb(
-            &Pose::translation(0.05, 0.05, 0.025),
-            &Vec3::new(0.05, 0.05, 0.025),
-            true,
-        );
+        let bottom = Aabb::from_corners(Vec3::zeros(), Vec3::new(0.1, 0.1, 0.05));
+        b.mark_obb(&Obb::from_aabb(&bottom), true);
         assert_eq!(b.marked(), 500);
         let (cam, pose) = top_camera();
         let t = GainTable::new(&SensorModel::default());
