@@ -1,0 +1,661 @@
+//! The production [`Backend`]: the paper's Γ, Λ, findGrasp, u1, u2 and
+//! p_collision over caller-owned storage.
+//!
+//! [`ActiveVision`] composes the modules of the core:
+//!
+//! - `integrate` — Λ ← updateOcTree(Λ, γ, ξ) with the hierarchical projective
+//!   integrator ([`crate::octree`]), then Γ ← Γ ⊎ segmented(γ)
+//!   ([`crate::perception`]) and the surface features of Γ;
+//! - `find_grasp` — findGrasp(Γ, G): the one-shot planner ([`crate::grasp`])
+//!   for each learned grasp type, the best-scoring candidate described with
+//!   its contacts Ω, τ and F_τ;
+//! - `utilities` — u1 of Eq 5 ([`crate::nbv::contact`]); u2 of Eq 13 over
+//!   Λ_object or Λc with the visibility pass of Fig. 5
+//!   ([`crate::nbv::grid`]);
+//! - `p_collision` — Eqs 15–16 over Λc ([`crate::nbv::safety`]).
+//!
+//! Λ_object is the bounding box of Γ grown by `object_margin` (the paper's
+//! voxelised cube of Fig. 3; a partial cloud's box is shallow, so the margin
+//! lets the information-gain views "sculpt" beyond the seen surface). Λc is
+//! the set of voxels whose centres lie in one of the hand's collision boxes at
+//! some pose along τ (sampled at most `sweep_step` apart), less the voxels of
+//! the links that are meant to touch the object at the final pose and those
+//! within `contact_clearance` of a planned contact.
+//!
+//! Storage: every buffer comes from [`ActiveStorage`]; the sizes bound the
+//! map, the cloud, the candidates and the grasps held for T. Running out is a
+//! typed error or a degraded but valid result, never a panic.
+
+use crate::camera::Intrinsics;
+use crate::controller::{
+    Backend, BackendError, FrameReport, GraspId, GraspReport, MAX_VIEWS, MapStats, Utility, ViewId, ViewMask,
+};
+use crate::depth::DepthFrame;
+use crate::grasp::{Candidate, ContactConfig, GraspModel, GraspPlan, Planner, PlannerWorkspace, QueryKernel};
+use crate::hand::{HAND_BOXES, HandConfig, LINK_BOXES, LINKS, Obb, Waypoint};
+use crate::math::{Aabb, Pose, Vec3, pose_is_finite};
+use crate::nbv::contact;
+use crate::nbv::gain::{GainTable, SensorModel};
+use crate::nbv::grid::{Cell, VirtualCamera, VoxelBlock};
+use crate::nbv::safety::CollisionModel;
+use crate::octree::{IntegrateError, Node, Octree, OctreeConfig, ProjectiveIntegrator, ScanOptions};
+use crate::perception::{
+    self, CloudPoint, FeatureConfig, IndexEntry, Label, ObjectCloud, PerceptionConfig, PerceptionError, Scan,
+};
+use crate::rng::Prng;
+use crate::surface::SurfacePoint;
+use crate::views::ViewSet;
+
+/// Parameters of the backend.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ActiveConfig {
+    /// Map resolution, metres (the paper: 2.5 mm).
+    pub resolution: f64,
+    /// Occupancy map integration options.
+    pub scan: ScanOptions,
+    /// Back-projection and segmentation.
+    pub perception: PerceptionConfig,
+    /// Surface features of Γ.
+    pub features: FeatureConfig,
+    /// Contact extraction of the chosen grasp.
+    pub contacts: ContactConfig,
+    /// The virtual camera of the visibility passes.
+    pub gain_camera: VirtualCamera,
+    /// Growth of bbox(Γ) to Λ_object, metres.
+    pub object_margin: f32,
+    /// How voxel probabilities enter κ.
+    pub collision: CollisionModel,
+    /// Voxels this close to a planned contact are not in Λc, metres.
+    pub contact_clearance: f32,
+    /// Largest hand displacement between swept poses, metres.
+    pub sweep_step: f32,
+}
+
+impl ActiveConfig {
+    /// Defaults for the standard workspace (table at z = 0, the crop box of
+    /// the view set's centre).
+    pub fn standard() -> ActiveConfig {
+        let crop = Aabb::from_corners(Vec3::new(-0.25, -0.25, -0.05), Vec3::new(0.25, 0.25, 0.4));
+        ActiveConfig {
+            resolution: 0.0025,
+            scan: ScanOptions {
+                max_range: Some(1.5),
+                no_return_as_free: false,
+            },
+            perception: PerceptionConfig {
+                backproject: perception::BackprojectConfig::default(),
+                segment: perception::SegmentConfig::new(crop),
+            },
+            features: FeatureConfig::default(),
+            contacts: ContactConfig::default(),
+            gain_camera: VirtualCamera::carmine(160, 120),
+            object_margin: 0.03,
+            collision: CollisionModel::default(),
+            contact_clearance: 0.01,
+            sweep_step: 0.005,
+        }
+    }
+}
+
+/// Caller-owned buffers of an [`ActiveVision`]. Their lengths are the
+/// capacities (see [`ActiveStorage`]'s fields).
+pub struct ActiveStorage<'s> {
+    /// Octree node pool (8 bytes a node).
+    pub nodes: &'s mut [Node],
+    /// Projective integrator scratch (`ProjectiveIntegrator::scratch_words`).
+    pub integrator: &'s mut [u32],
+    /// One back-projected frame (width × height slots).
+    pub scan: &'s mut [Vec3],
+    /// One frame's segmentation labels (as many as `scan`).
+    pub labels: &'s mut [Label],
+    /// Γ's points (the cloud capacity).
+    pub cloud: &'s mut [CloudPoint],
+    /// Γ's voxel hash table (a power of two ≥ 2 × cloud).
+    pub cloud_table: &'s mut [u32],
+    /// Spatial index cell starts for the features
+    /// (`SpatialIndex::starts_len_for(cloud)`).
+    pub index_starts: &'s mut [u32],
+    /// Spatial index entries (as many as `cloud`).
+    pub index_entries: &'s mut [IndexEntry],
+    /// Γ with features (as many as `cloud`).
+    pub surface: &'s mut [SurfacePoint],
+    /// Planner: one entry per cloud point.
+    pub planner_cloud: &'s mut [(u32, u32)],
+    /// Planner: query kernels, `LINKS` equal chunks.
+    pub query_kernels: &'s mut [QueryKernel],
+    /// Planner: query kernel index, `LINKS` equal chunks.
+    pub query_entries: &'s mut [(u32, u32)],
+    /// Planner: stage-one candidates.
+    pub stage1: &'s mut [Candidate],
+    /// Planner: ranked output (several hundred).
+    pub candidates: &'s mut [Candidate],
+    /// Dense voxel block of the utilities.
+    pub block: &'s mut [Cell],
+    /// Grasps held for T (one slot each).
+    pub grasps: &'s mut [Option<GraspPlan>],
+}
+
+/// The production backend. See the module docs.
+pub struct ActiveVision<'s, const K: usize = 96, const C: usize = 24> {
+    cfg: ActiveConfig,
+    views: ViewSet,
+    octree: Octree<&'s mut [Node]>,
+    integrator: ProjectiveIntegrator<&'s mut [u32]>,
+    scan: Scan<'s>,
+    labels: &'s mut [Label],
+    cloud: ObjectCloud<'s>,
+    index_starts: &'s mut [u32],
+    index_entries: &'s mut [IndexEntry],
+    surface: &'s mut [SurfacePoint],
+    surface_len: usize,
+    planner: Planner,
+    models: &'s [GraspModel<K, C>],
+    workspace: PlannerWorkspace<'s>,
+    candidates: &'s mut [Candidate],
+    block: &'s mut [Cell],
+    grasps: &'s mut [Option<GraspPlan>],
+    gain: GainTable,
+    sensor: SensorModel,
+    occupied_l: f32,
+    table: Option<perception::Plane>,
+    eyes: heapless::Vec<(ViewId, Vec3), MAX_VIEWS>,
+    integrated_frames: u32,
+    degraded_frames: u32,
+}
+
+/// Errors building an [`ActiveVision`].
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum ActiveError {
+    /// The octree could not be built on the node pool (too small, or a bad
+    /// resolution or sensor model).
+    Octree,
+    /// The cloud could not be built on its storage (bad table length or
+    /// voxel size).
+    Cloud,
+    /// No grasp model was given.
+    NoModel,
+}
+
+impl core::fmt::Display for ActiveError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        f.write_str(match self {
+            ActiveError::Octree => "octree storage or parameters unusable",
+            ActiveError::Cloud => "cloud storage unusable",
+            ActiveError::NoModel => "no grasp model",
+        })
+    }
+}
+
+impl core::error::Error for ActiveError {}
+
+impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
+    /// A backend over `storage` with the views Ξ, the learned grasp types
+    /// `models` (G) and the planner.
+    pub fn new(
+        cfg: ActiveConfig,
+        views: ViewSet,
+        models: &'s [GraspModel<K, C>],
+        planner: Planner,
+        storage: ActiveStorage<'s>,
+    ) -> Result<Self, ActiveError> {
+        if models.is_empty() {
+            return Err(ActiveError::NoModel);
+        }
+        let octree = Octree::new(storage.nodes, OctreeConfig::new(cfg.resolution)).map_err(|_| ActiveError::Octree)?;
+        let cloud =
+            ObjectCloud::new(storage.cloud, storage.cloud_table, ObjectCloud::DEFAULT_VOXEL).map_err(|_| ActiveError::Cloud)?;
+        let lo = octree.log_odds_model();
+        let sensor = SensorModel {
+            l_occ: lo.hit,
+            l_miss: lo.miss,
+            l_min: lo.min,
+            l_max: lo.max,
+        };
+        let occupied_l = lo.occupied;
+        let mut collision = cfg.collision;
+        collision.occupied_l = occupied_l;
+        let cfg = ActiveConfig { collision, ..cfg };
+        Ok(ActiveVision {
+            cfg,
+            views,
+            octree,
+            integrator: ProjectiveIntegrator::new(storage.integrator),
+            scan: Scan::new(storage.scan),
+            labels: storage.labels,
+            cloud,
+            index_starts: storage.index_starts,
+            index_entries: storage.index_entries,
+            surface: storage.surface,
+            surface_len: 0,
+            planner,
+            models,
+            workspace: PlannerWorkspace::new(
+                storage.planner_cloud,
+                storage.query_kernels,
+                storage.query_entries,
+                storage.stage1,
+            ),
+            candidates: storage.candidates,
+            block: storage.block,
+            grasps: storage.grasps,
+            gain: GainTable::new(&sensor),
+            sensor,
+            occupied_l,
+            table: None,
+            eyes: heapless::Vec::new(),
+            integrated_frames: 0,
+            degraded_frames: 0,
+        })
+    }
+
+    /// The configuration.
+    pub fn config(&self) -> &ActiveConfig {
+        &self.cfg
+    }
+
+    /// The occupancy map Λ.
+    pub fn octree(&self) -> &Octree<&'s mut [Node]> {
+        &self.octree
+    }
+
+    /// The object cloud Γ (positions and views).
+    pub fn cloud(&self) -> &ObjectCloud<'s> {
+        &self.cloud
+    }
+
+    /// Γ with surface features, as the planner sees it.
+    pub fn surface(&self) -> &[SurfacePoint] {
+        &self.surface[..self.surface_len]
+    }
+
+    /// The table plane of the last segmented frame.
+    pub fn table(&self) -> Option<perception::Plane> {
+        self.table
+    }
+
+    /// The views Ξ.
+    pub fn views(&self) -> &ViewSet {
+        &self.views
+    }
+
+    /// The sensor model of u2's prediction.
+    pub fn sensor_model(&self) -> &SensorModel {
+        &self.sensor
+    }
+
+    /// A held grasp (τ, Ω, F_τ).
+    pub fn grasp(&self, id: GraspId) -> Option<&GraspPlan> {
+        self.grasps.get(id.0 as usize).and_then(|g| g.as_ref())
+    }
+
+    /// Frames that lost part of their content to a full store.
+    pub fn degraded_frames(&self) -> u32 {
+        self.degraded_frames
+    }
+
+    fn slot(&self, id: GraspId) -> Result<&GraspPlan, BackendError> {
+        self.grasp(id).ok_or(BackendError::UnknownGrasp)
+    }
+
+    /// Λ_object: bbox(Γ) grown by the margin, clipped above the table.
+    fn object_region(&self) -> Option<Aabb> {
+        let b = self.cloud.bounds();
+        if b.is_empty() {
+            return None;
+        }
+        let mut r = b.inflated(self.cfg.object_margin);
+        if let Some(t) = self.table {
+            // Keep the region on the object's side of the table (z-up tables).
+            if t.normal.z > 0.9 {
+                r.min.z = r.min.z.max(t.offset / t.normal.z - self.cfg.resolution as f32);
+            }
+        }
+        Some(r)
+    }
+
+    /// Copies the map's leaves overlapping the block into it.
+    fn fill_block(octree: &Octree<&'s mut [Node]>, block: &mut VoxelBlock<'_>) {
+        let bounds = block.bounds();
+        let res = octree.resolution();
+        let grid = *octree.grid();
+        for leaf in octree.leaves_in_aabb(&bounds) {
+            let min = Vec3::new(
+                grid.key_to_min_coord(leaf.key.0[0]) as f32,
+                grid.key_to_min_coord(leaf.key.0[1]) as f32,
+                grid.key_to_min_coord(leaf.key.0[2]) as f32,
+            );
+            let size = (res * leaf.cells_per_axis() as f64) as f32;
+            block.merge_region(&min, size, leaf.log_odds);
+        }
+    }
+
+    /// The hand's poses along τ, at most `sweep_step` apart, with the
+    /// configuration interpolated alongside.
+    fn for_each_swept_pose(&self, plan: &GraspPlan, mut f: impl FnMut(&Pose, &HandConfig)) {
+        let wps: &[Waypoint] = plan.trajectory.waypoints();
+        let Some(first) = wps.first() else {
+            return;
+        };
+        f(&first.world_from_hand, &first.config);
+        for pair in wps.windows(2) {
+            let (a, b) = (&pair[0], &pair[1]);
+            let d = (b.world_from_hand.translation.vector - a.world_from_hand.translation.vector).norm();
+            let angle = a.world_from_hand.rotation.angle_to(&b.world_from_hand.rotation);
+            // Fingers reach ~0.17 m from the wrist: rotation moves them too.
+            let travel = d + angle * 0.17 + a.config.max_abs_difference(&b.config) * 0.08;
+            let steps = libm::ceilf(travel / self.cfg.sweep_step.max(1e-4)).clamp(1.0, 256.0) as usize;
+            for s in 1..=steps {
+                let t = s as f32 / steps as f32;
+                let pose = a.world_from_hand.lerp_slerp(&b.world_from_hand, t);
+                let q = HandConfig::lerp(&a.config, &b.config, t);
+                f(&pose, &q);
+            }
+        }
+    }
+
+    /// Builds Λc for `plan` in the block: region, map content and marks.
+    fn build_swept_block<'b>(&self, plan: &GraspPlan, cells: &'b mut [Cell]) -> Result<VoxelBlock<'b>, BackendError> {
+        let hand = &self.planner.hand;
+        let mut region = Aabb::EMPTY;
+        self.for_each_swept_pose(plan, |pose, q| {
+            for b in hand.collision_boxes(pose, q).iter() {
+                extend_obb(&mut region, b);
+            }
+        });
+        if region.is_empty() {
+            return Err(BackendError::Internal);
+        }
+        let mut block = VoxelBlock::new(cells, &region, self.cfg.resolution as f32).map_err(|_| BackendError::Capacity)?;
+        Self::fill_block(&self.octree, &mut block);
+        self.for_each_swept_pose(plan, |pose, q| {
+            for b in hand.collision_boxes(pose, q).iter() {
+                block.mark_obb(b, true);
+            }
+        });
+        // The final contacts are meant to touch: drop the boxes of the links
+        // in contact at the final pose and the voxels around each contact.
+        if let Some(last) = plan.trajectory.waypoints().last() {
+            let boxes = hand.collision_boxes(&last.world_from_hand, &last.config);
+            let mut in_contact = [false; LINKS];
+            for c in plan.contacts.iter() {
+                if let Some(f) = in_contact.get_mut(c.link.index()) {
+                    *f = true;
+                }
+            }
+            for (i, b) in boxes.iter().enumerate().take(HAND_BOXES) {
+                if in_contact.get(LINK_BOXES[i].link.index()).copied().unwrap_or(false) {
+                    block.mark_obb(b, false);
+                }
+            }
+        }
+        let r = self.cfg.contact_clearance;
+        for c in plan.contacts.iter() {
+            let cube = Obb::from_aabb(&Aabb::from_corners(c.p - Vec3::new(r, r, r), c.p + Vec3::new(r, r, r)));
+            block.mark_obb(&cube, false);
+        }
+        Ok(block)
+    }
+}
+
+impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
+    /// u2 over the visible part of Λc(τ) for every candidate view (Eq 17).
+    fn safety_gains(
+        &self,
+        g: GraspId,
+        cells: &mut [Cell],
+        candidates: ViewMask,
+        out: &mut [f32; MAX_VIEWS],
+    ) -> Result<(), BackendError> {
+        let plan = self.slot(g)?;
+        let mut block = self.build_swept_block(plan, cells)?;
+        for v in candidates.iter() {
+            let pose = self.views.get(v as usize).map_err(|_| BackendError::UnknownView)?;
+            out[v as usize] = block.visible_gain(&self.cfg.gain_camera, pose, &self.gain, self.occupied_l).u2();
+        }
+        Ok(())
+    }
+}
+
+fn extend_obb(region: &mut Aabb, b: &Obb) {
+    if !b.is_finite() {
+        return;
+    }
+    let m = &b.axes;
+    let h = &b.half;
+    let ext = Vec3::new(
+        m[(0, 0)].abs() * h.x + m[(0, 1)].abs() * h.y + m[(0, 2)].abs() * h.z,
+        m[(1, 0)].abs() * h.x + m[(1, 1)].abs() * h.y + m[(1, 2)].abs() * h.z,
+        m[(2, 0)].abs() * h.x + m[(2, 1)].abs() * h.y + m[(2, 2)].abs() * h.z,
+    );
+    region.extend(&(b.center - ext));
+    region.extend(&(b.center + ext));
+}
+
+fn frame_is_usable(frame: &DepthFrame<'_>) -> bool {
+    let k: &Intrinsics = &frame.intrinsics;
+    k.validate().is_ok()
+        && frame.image.check_matches(k).is_ok()
+        && pose_is_finite(&frame.world_from_camera)
+        && frame.image.data().iter().any(|&d| d != 0)
+}
+
+impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
+    fn view_count(&self) -> usize {
+        self.views.len()
+    }
+
+    fn view_pose(&self, v: ViewId) -> Option<Pose> {
+        self.views.get(v as usize).ok().copied()
+    }
+
+    fn integrate(&mut self, v: ViewId, frame: &DepthFrame<'_>, rng: &mut Prng) -> Result<FrameReport, BackendError> {
+        // Check everything first: a rejected frame changes nothing.
+        if !frame_is_usable(frame) || self.view_pose(v).is_none() {
+            return Err(BackendError::BadFrame);
+        }
+        let mut degraded = false;
+        // Γ ← Γ ⊎ segmented(γ).
+        let view = perception::ViewId(v as u16);
+        let report = perception::integrate_frame(
+            frame,
+            view,
+            &self.cfg.perception,
+            None,
+            rng,
+            &mut self.scan,
+            self.labels,
+            &mut self.cloud,
+        );
+        let object_points = match report {
+            Ok(r) => {
+                self.table = Some(r.segmentation.table.plane);
+                r.merge.added as u32 + r.merge.merged as u32
+            }
+            Err(PerceptionError::Cloud(_)) => {
+                degraded = true;
+                0
+            }
+            Err(PerceptionError::Segment(_)) => 0,
+            Err(PerceptionError::Backproject(_)) => return Err(BackendError::BadFrame),
+        };
+        // Λ ← updateOcTree(Λ, γ, ξ).
+        match self.integrator.integrate(&mut self.octree, frame, &self.cfg.scan) {
+            Ok(_) => {}
+            Err(IntegrateError::OutOfNodes { .. }) => degraded = true,
+            Err(_) => degraded = true,
+        }
+        // Surface features of the whole Γ.
+        self.surface_len = 0;
+        if let Ok(index) = perception::features::build_feature_index(
+            &self.cloud,
+            &self.cfg.features,
+            self.index_starts,
+            self.index_entries,
+        ) {
+            if perception::compute_features(&self.cloud, &index, &self.cfg.features, self.surface).is_ok() {
+                self.surface_len = self.cloud.len();
+            } else {
+                degraded = true;
+            }
+        } else {
+            degraded = true;
+        }
+        let eye = frame.world_from_camera.translation.vector;
+        if !self.eyes.iter().any(|(w, _)| *w == v) {
+            let _ = self.eyes.push((v, eye));
+        }
+        self.integrated_frames += 1;
+        if degraded {
+            self.degraded_frames += 1;
+        }
+        Ok(FrameReport {
+            object_points,
+            cloud_points: self.cloud.len() as u32,
+            map_nodes: self.octree.num_nodes() as u32,
+            degraded,
+        })
+    }
+
+    fn find_grasp(&mut self, rng: &mut Prng) -> Result<Option<GraspReport>, BackendError> {
+        let cloud = &self.surface[..self.surface_len];
+        if cloud.is_empty() {
+            return Ok(None);
+        }
+        let mut planner = self.planner;
+        if let Some(t) = self.table {
+            planner.cfg.table = Some(crate::grasp::Plane {
+                normal: t.normal,
+                offset: t.offset,
+            });
+        }
+        // Plan with every grasp type; keep the best-scoring candidate.
+        let mut best: Option<(usize, Candidate, usize)> = None;
+        for (mi, model) in self.models.iter().enumerate() {
+            let n = match planner.plan(model, cloud, &mut self.workspace, self.candidates, rng) {
+                Ok(stats) => stats.candidates,
+                Err(_) => return Err(BackendError::Capacity),
+            };
+            if n == 0 {
+                continue;
+            }
+            let top = self.candidates[0];
+            if best.as_ref().is_none_or(|(_, b, _)| top.score > b.score) {
+                best = Some((mi, top, n));
+            }
+        }
+        let Some((mi, cand, n)) = best else {
+            return Ok(None);
+        };
+        let plan: GraspPlan = planner
+            .describe(&self.models[mi], cloud, &cand, &self.cfg.contacts)
+            .map_err(|_| BackendError::Internal)?;
+        if plan.contacts.is_empty() {
+            return Ok(None);
+        }
+        let contacts = plan.contacts.len() as u16;
+        let Some(slot) = self.grasps.iter().position(|g| g.is_none()) else {
+            return Err(BackendError::Capacity);
+        };
+        self.grasps[slot] = Some(plan);
+        Ok(Some(GraspReport {
+            id: GraspId(slot as u16),
+            score: cand.score,
+            contacts,
+            candidates: n.min(u16::MAX as usize) as u16,
+        }))
+    }
+
+    fn release_grasp(&mut self, id: GraspId) {
+        if let Some(g) = self.grasps.get_mut(id.0 as usize) {
+            *g = None;
+        }
+    }
+
+    fn utilities(
+        &mut self,
+        which: Utility,
+        candidates: ViewMask,
+        visited: ViewMask,
+        out: &mut [f32; MAX_VIEWS],
+    ) -> Result<(), BackendError> {
+        match which {
+            Utility::Contact(g) => {
+                let plan = self.slot(g)?;
+                let normals: heapless::Vec<Vec3, LINKS> = plan.finger_normals.iter().map(|p| p.normal).collect();
+                let mut z = [core::f32::consts::FRAC_PI_2; crate::grasp::CONTACT_CAPACITY];
+                for (i, c) in plan.contacts.iter().enumerate() {
+                    let eyes = self
+                        .eyes
+                        .iter()
+                        .filter(|(v, _)| visited.contains(*v))
+                        .map(|(_, e)| e);
+                    if let Some(zi) = z.get_mut(i) {
+                        *zi = contact::best_quality(eyes, c);
+                    }
+                }
+                for v in candidates.iter() {
+                    let eye = self.views.get(v as usize).map_err(|_| BackendError::UnknownView)?.translation.vector;
+                    out[v as usize] = contact::u1(&eye, &plan.contacts, &normals, &z);
+                }
+                Ok(())
+            }
+            Utility::ObjectGain => {
+                let Some(region) = self.object_region() else {
+                    // No object seen yet: nothing to gain on.
+                    for v in candidates.iter() {
+                        out[v as usize] = 0.0;
+                    }
+                    return Ok(());
+                };
+                let mut block =
+                    VoxelBlock::new(self.block, &region, self.cfg.resolution as f32).map_err(|_| BackendError::Capacity)?;
+                Self::fill_block(&self.octree, &mut block);
+                block.mark_all();
+                for v in candidates.iter() {
+                    let pose = self.views.get(v as usize).map_err(|_| BackendError::UnknownView)?;
+                    out[v as usize] = block.visible_gain(&self.cfg.gain_camera, pose, &self.gain, self.occupied_l).u2();
+                }
+                Ok(())
+            }
+            Utility::SafetyGain(g) => {
+                let cells = core::mem::take(&mut self.block);
+                let result = self.safety_gains(g, &mut *cells, candidates, out);
+                self.block = cells;
+                result
+            }
+        }
+    }
+
+    fn p_collision(&mut self, id: GraspId) -> Result<f32, BackendError> {
+        let cells = core::mem::take(&mut self.block);
+        let result = self.slot(id).and_then(|plan| {
+            self.build_swept_block(plan, &mut *cells)
+                .map(|block| self.cfg.collision.kappa(block.marked_logodds()).p_collision())
+        });
+        self.block = cells;
+        result
+    }
+
+    fn map_stats(&self) -> MapStats {
+        MapStats {
+            nodes: self.octree.num_nodes() as u32,
+            bytes: self.octree.bytes_used() as u32,
+            capacity: (self.octree.capacity_bytes() / core::mem::size_of::<Node>()) as u32,
+            cloud_points: self.cloud.len() as u32,
+            resolution: self.cfg.resolution as f32,
+        }
+    }
+
+    fn reset(&mut self) {
+        self.octree.clear();
+        self.cloud.clear();
+        self.surface_len = 0;
+        self.table = None;
+        self.eyes.clear();
+        for g in self.grasps.iter_mut() {
+            *g = None;
+        }
+        self.integrated_frames = 0;
+        self.degraded_frames = 0;
+    }
+}
