@@ -13,6 +13,7 @@
 //! - [`rng`]: the seeded PRNG every random draw comes from.
 //! - [`camera`]: pinhole intrinsics with Brown–Conrady distortion.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
+//! - [`octree`]: the occupancy octree Λ (OctoMap-compatible), its integrators and `.bt` I/O.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
 #![no_std]
 #![deny(unsafe_code)]
@@ -25,5 +26,6 @@
 pub mod camera;
 pub mod depth;
 pub mod math;
+pub mod octree;
 pub mod rng;
 pub mod surface;

@@ -15,7 +15,14 @@ struct Cli {
 }
 
 #[derive(Subcommand, Debug)]
-enum Command {}
+enum Command {
+    /// Render a built-in scene into a scan directory (depth.png, camera.json, points.ply).
+    Scan(cmd::scan::ScanArgs),
+    /// Integrate scan directories into an occupancy octree and write it as OctoMap .bt.
+    Map(cmd::map::MapArgs),
+    /// Benchmarks (`bench map`: the occupancy-map integrators against OctoMap's figures).
+    Bench(cmd::bench::BenchArgs),
+}
 
 fn main() -> std::process::ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
@@ -25,7 +32,11 @@ fn main() -> std::process::ExitCode {
             println!("gazegrasp: no command given; see --help");
             Ok(())
         }
-        Some(c) => match c {},
+        Some(c) => match c {
+            Command::Scan(a) => cmd::scan::run(&a),
+            Command::Map(a) => cmd::map::run(&a),
+            Command::Bench(a) => cmd::bench::run(&a),
+        },
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

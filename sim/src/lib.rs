@@ -7,3 +7,4 @@
 //! trial's seed.
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+pub mod analytic;

@@ -1,1 +1,4 @@
 //! One module per subcommand.
+pub mod bench;
+pub mod map;
+pub mod scan;

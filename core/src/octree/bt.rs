@@ -1,0 +1,522 @@
+//! OctoMap's binary `.bt` format (tree type `OcTree`): export and import.
+//!
+//! A file is a text header then the tree:
+//!
+//! ```text
+//! # Octomap OcTree binary file
+//! # (feel free to add / change comments, but leave the first line as it is!)
+//! #
+//! id OcTree
+//! size <number of nodes>
+//! res <resolution, C++ ostream default format>
+//! data
+//! <binary>
+//! ```
+//!
+//! The binary part is, depth first from the root, two bytes per inner node
+//! giving two bits per child: children 0–3 in the first byte, 4–7 in the
+//! second, child `i` at bits `2i` (low) and `2i + 1`: `(1,0)` free leaf,
+//! `(0,1)` occupied leaf, `(1,1)` inner node (its own two bytes follow, in
+//! child order, after the parent's), `(0,0)` unknown. Only occupancy
+//! classes are stored: OctoMap's reader gives free leaves the lower clamping
+//! bound and occupied leaves the upper one, and so does [`read_bt`].
+//!
+//! [`write_bt`] writes what OctoMap's `writeBinary` writes for the same map:
+//! OctoMap first converts the map to maximum likelihood (every leaf to its
+//! class) and calls `prune()`, which merges eight children of equal class
+//! level by level from depth 15 upwards and stops at the first level where
+//! nothing merged; the root is never merged. The writer applies the same
+//! rule on the fly, without modifying the tree, so for the same map the
+//! bytes are identical to OctoMap's.
+
+use core::fmt::Write as _;
+
+use super::key::TREE_DEPTH;
+use super::tree::{NONE, Node, Octree, OctreeError, UNKNOWN, known, leaf_bits};
+
+/// First line of a `.bt` file.
+pub const BT_MAGIC: &str = "# Octomap OcTree binary file";
+
+/// Errors reading a `.bt` file.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum BtError {
+    /// The first line is not OctoMap's `.bt` header.
+    NotBt,
+    /// The header has no `data` line, no `id`, or an unreadable field.
+    BadHeader,
+    /// The tree type is not `OcTree` (e.g. `ColorOcTree`).
+    UnsupportedType,
+    /// `res` is not a positive number.
+    BadResolution,
+    /// The data ends inside a node.
+    Truncated,
+    /// A voxel (depth 16) is marked as having children.
+    TooDeep,
+    /// The number of nodes read differs from the header's `size`.
+    SizeMismatch {
+        /// `size` in the header.
+        header: u64,
+        /// Nodes in the data.
+        read: u64,
+    },
+    /// The tree's node pool is too small for the file.
+    OutOfNodes,
+}
+
+impl core::fmt::Display for BtError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            BtError::NotBt => f.write_str("not an OctoMap .bt file (bad first line)"),
+            BtError::BadHeader => f.write_str("malformed .bt header"),
+            BtError::UnsupportedType => f.write_str(".bt tree type is not OcTree"),
+            BtError::BadResolution => f.write_str(".bt resolution is not a positive number"),
+            BtError::Truncated => f.write_str(".bt data is truncated"),
+            BtError::TooDeep => f.write_str(".bt data nests deeper than 16 levels"),
+            BtError::SizeMismatch { header, read } => {
+                write!(f, ".bt header says {header} nodes, data holds {read}")
+            }
+            BtError::OutOfNodes => f.write_str("octree node pool too small for the .bt file"),
+        }
+    }
+}
+
+impl core::error::Error for BtError {}
+
+/// Header fields of a `.bt` file.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BtHeader {
+    /// Node count from `size`.
+    pub size: u64,
+    /// Resolution from `res`.
+    pub resolution: f64,
+    /// Byte offset of the binary data.
+    pub data_offset: usize,
+}
+
+/// A fixed-capacity text buffer for formatting header lines.
+struct Line {
+    buf: [u8; 64],
+    len: usize,
+}
+
+impl core::fmt::Write for Line {
+    fn write_str(&mut self, s: &str) -> core::fmt::Result {
+        let b = s.as_bytes();
+        let end = self.len + b.len();
+        if end > self.buf.len() {
+            return Err(core::fmt::Error);
+        }
+        self.buf[self.len..end].copy_from_slice(b);
+        self.len = end;
+        Ok(())
+    }
+}
+
+impl Line {
+    fn new() -> Line {
+        Line { buf: [0; 64], len: 0 }
+    }
+    fn bytes(&self) -> &[u8] {
+        &self.buf[..self.len]
+    }
+}
+
+/// Formats `x` as C++ `ostream << double` does by default (`%g`, 6 significant
+/// digits, trailing zeros removed).
+fn write_g6(out: &mut Line, x: f64) -> core::fmt::Result {
+    if x == 0.0 {
+        return out.write_str("0");
+    }
+    if !x.is_finite() {
+        return write!(out, "{x}");
+    }
+    // Exponent after rounding to 6 significant digits.
+    let mut e = libm::floor(libm::log10(libm::fabs(x))) as i32;
+    let mut sci = Line::new();
+    write!(sci, "{:.5e}", x)?;
+    // Rust gives "d.ddddde<exp>"; take the exponent from it (rounding may bump it).
+    if let Some(p) = sci.bytes().iter().position(|&c| c == b'e') {
+        let exp_str = core::str::from_utf8(&sci.bytes()[p + 1..]).map_err(|_| core::fmt::Error)?;
+        e = exp_str.parse::<i32>().map_err(|_| core::fmt::Error)?;
+    }
+    if (-4..6).contains(&e) {
+        let decimals = (5 - e).max(0) as usize;
+        let mut s = Line::new();
+        write!(s, "{:.*}", decimals, x)?;
+        let t = trim_zeros(s.bytes());
+        out.write_str(core::str::from_utf8(t).map_err(|_| core::fmt::Error)?)
+    } else {
+        let b = sci.bytes();
+        let p = b.iter().position(|&c| c == b'e').ok_or(core::fmt::Error)?;
+        let mant = trim_zeros(&b[..p]);
+        out.write_str(core::str::from_utf8(mant).map_err(|_| core::fmt::Error)?)?;
+        let sign = if e < 0 { '-' } else { '+' };
+        write!(out, "e{}{:02}", sign, e.unsigned_abs())
+    }
+}
+
+fn trim_zeros(b: &[u8]) -> &[u8] {
+    if !b.contains(&b'.') {
+        return b;
+    }
+    let mut end = b.len();
+    while end > 0 && b[end - 1] == b'0' {
+        end -= 1;
+    }
+    if end > 0 && b[end - 1] == b'.' {
+        end -= 1;
+    }
+    &b[..end]
+}
+
+/// Maximum-likelihood view of a tree as OctoMap's `writeBinary` prunes it.
+struct MlView<'a> {
+    n: &'a [Node],
+    occ: f32,
+    /// Merging allowed at depth `d` iff `d > stop`.
+    stop: u8,
+}
+
+impl MlView<'_> {
+    /// Class of the subtree under a slot if it is (or merges into) a leaf:
+    /// `Some(true)` occupied, `Some(false)` free, `None` inner / unknown.
+    /// `counts[d]` collects merges per depth when given.
+    fn class(&self, node: Node, d: u8, counts: &mut Option<&mut [u32; 17]>) -> Option<bool> {
+        let v = known(node.b)?;
+        if node.a == NONE {
+            return Some(v >= self.occ);
+        }
+        let mut first = None;
+        let mut same = true;
+        if d + 1 == TREE_DEPTH {
+            for j in 0..8 {
+                match known(leaf_bits(self.n, node.a, j)) {
+                    None => same = false,
+                    Some(v) => {
+                        let c = v >= self.occ;
+                        match first {
+                            None => first = Some(c),
+                            Some(f) if f != c => same = false,
+                            _ => {}
+                        }
+                    }
+                }
+                if !same && counts.is_none() {
+                    return None;
+                }
+            }
+        } else {
+            for j in 0..8 {
+                let ch = self.n[node.a as usize + j];
+                match self.class(ch, d + 1, counts) {
+                    None => same = false,
+                    Some(c) => match first {
+                        None => first = Some(c),
+                        Some(f) if f != c => same = false,
+                        _ => {}
+                    },
+                }
+                if !same && counts.is_none() {
+                    return None;
+                }
+            }
+        }
+        if same && d >= 1 && d > self.stop {
+            if let Some(c) = counts.as_deref_mut() {
+                c[d as usize] += 1;
+            }
+            first
+        } else {
+            None
+        }
+    }
+
+    /// Nodes in the pruned view under (and including) a known slot.
+    fn count(&self, node: Node, d: u8) -> u64 {
+        if self.class(node, d, &mut None).is_some() || node.a == NONE {
+            return 1;
+        }
+        let mut c = 1;
+        if d + 1 == TREE_DEPTH {
+            for j in 0..8 {
+                if leaf_bits(self.n, node.a, j) != UNKNOWN {
+                    c += 1;
+                }
+            }
+        } else {
+            for j in 0..8 {
+                let ch = self.n[node.a as usize + j];
+                if ch.b != UNKNOWN {
+                    c += self.count(ch, d + 1);
+                }
+            }
+        }
+        c
+    }
+
+    /// Writes the two bytes of an inner node and then its inner children.
+    fn write<E, W: FnMut(&[u8]) -> Result<(), E>>(&self, node: Node, d: u8, out: &mut W) -> Result<(), E> {
+        let mut bits = 0u16;
+        let mut inner = [false; 8];
+        for (j, is_inner) in inner.iter_mut().enumerate() {
+            let code: u16 = if d + 1 == TREE_DEPTH {
+                match known(leaf_bits(self.n, node.a, j)) {
+                    None => 0,
+                    Some(v) if v >= self.occ => 2,
+                    Some(_) => 1,
+                }
+            } else {
+                let ch = self.n[node.a as usize + j];
+                if ch.b == UNKNOWN {
+                    0
+                } else {
+                    match self.class(ch, d + 1, &mut None) {
+                        Some(true) => 2,
+                        Some(false) => 1,
+                        None => {
+                            *is_inner = true;
+                            3
+                        }
+                    }
+                }
+            };
+            bits |= code << (2 * j);
+        }
+        out(&[(bits & 0xFF) as u8, (bits >> 8) as u8])?;
+        for (j, &is_inner) in inner.iter().enumerate() {
+            if is_inner {
+                self.write(self.n[node.a as usize + j], d + 1, out)?;
+            }
+        }
+        Ok(())
+    }
+}
+
+fn ml_view<S: AsRef<[Node]>>(tree: &Octree<S>) -> MlView<'_> {
+    let n = tree.nodes();
+    let mut v = MlView {
+        n,
+        occ: tree.log_odds_model().occupied,
+        stop: 0,
+    };
+    // Full bottom-up merge counts per depth, then OctoMap's early stop.
+    let mut counts = [0u32; 17];
+    if n[0].a != NONE {
+        let _ = v.class(n[0], 0, &mut Some(&mut counts));
+    }
+    v.stop = 0;
+    for d in (1..TREE_DEPTH).rev() {
+        if counts[d as usize] == 0 {
+            v.stop = d;
+            break;
+        }
+    }
+    v
+}
+
+/// Number of nodes OctoMap's `writeBinary` would report in `size` for this map.
+pub fn bt_node_count<S: AsRef<[Node]>>(tree: &Octree<S>) -> u64 {
+    let n = tree.nodes();
+    if n[0].b == UNKNOWN {
+        return 0;
+    }
+    if n[0].a == NONE {
+        return 9;
+    }
+    ml_view(tree).count(n[0], 0)
+}
+
+/// Writes the map as an OctoMap `.bt` file through `out`, which receives the
+/// file in order, in pieces. An empty map writes the header with `size 0`
+/// and no data, as OctoMap does. A map whose root is a single leaf (every
+/// voxel of the addressable space known and equal) is written as a root with
+/// eight equal leaf children, which OctoMap reads back to the same voxels.
+pub fn write_bt<S: AsRef<[Node]>, E, W: FnMut(&[u8]) -> Result<(), E>>(tree: &Octree<S>, mut out: W) -> Result<(), E> {
+    let n = tree.nodes();
+    let size = bt_node_count(tree);
+    out(BT_MAGIC.as_bytes())?;
+    out(b"\n# (feel free to add / change comments, but leave the first line as it is!)\n#\nid OcTree\n")?;
+    let mut line = Line::new();
+    let _ = write!(line, "size {size}\nres ");
+    let _ = write_g6(&mut line, tree.resolution());
+    let _ = line.write_str("\ndata\n");
+    out(line.bytes())?;
+    if n[0].b == UNKNOWN {
+        return Ok(());
+    }
+    if n[0].a == NONE {
+        let code: u8 = if f32::from_bits(n[0].b) >= tree.log_odds_model().occupied {
+            0b1010_1010
+        } else {
+            0b0101_0101
+        };
+        return out(&[code, code]);
+    }
+    ml_view(tree).write(n[0], 0, &mut out)
+}
+
+/// Parses the text header of a `.bt` file (OctoMap's `readHeader`: tokens
+/// `id`, `size`, `res`, `#` comments to end of line, unknown keywords
+/// skipped to end of line, `data` ends the header at the next newline).
+pub fn read_bt_header(bytes: &[u8]) -> Result<BtHeader, BtError> {
+    let first_end = bytes.iter().position(|&c| c == b'\n').ok_or(BtError::NotBt)?;
+    if !bytes[..first_end].starts_with(BT_MAGIC.as_bytes()) {
+        return Err(BtError::NotBt);
+    }
+    let mut i = first_end + 1;
+    let mut id: Option<&[u8]> = None;
+    let mut size: u64 = 0;
+    let mut res: f64 = 0.0;
+    let is_ws = |c: u8| c == b' ' || c == b'\t' || c == b'\n' || c == b'\r' || c == 0x0B || c == 0x0C;
+    let token = |i: &mut usize| -> Option<&[u8]> {
+        while *i < bytes.len() && is_ws(bytes[*i]) {
+            *i += 1;
+        }
+        let s = *i;
+        while *i < bytes.len() && !is_ws(bytes[*i]) {
+            *i += 1;
+        }
+        (s < *i).then(|| &bytes[s..*i])
+    };
+    let skip_line = |i: &mut usize| {
+        while *i < bytes.len() && bytes[*i] != b'\n' {
+            *i += 1;
+        }
+        if *i < bytes.len() {
+            *i += 1;
+        }
+    };
+    loop {
+        let Some(t) = token(&mut i) else {
+            return Err(BtError::BadHeader);
+        };
+        match t {
+            b"data" => {
+                skip_line(&mut i);
+                break;
+            }
+            b"id" => id = token(&mut i),
+            b"size" => {
+                let v = token(&mut i).ok_or(BtError::BadHeader)?;
+                size = core::str::from_utf8(v)
+                    .ok()
+                    .and_then(|s| s.parse().ok())
+                    .ok_or(BtError::BadHeader)?;
+            }
+            b"res" => {
+                let v = token(&mut i).ok_or(BtError::BadHeader)?;
+                res = core::str::from_utf8(v)
+                    .ok()
+                    .and_then(|s| s.parse().ok())
+                    .ok_or(BtError::BadResolution)?;
+            }
+            t if t.first() == Some(&b'#') => skip_line(&mut i),
+            _ => skip_line(&mut i),
+        }
+    }
+    match id {
+        Some(b"OcTree") | Some(b"1") => {}
+        Some(_) => return Err(BtError::UnsupportedType),
+        None => return Err(BtError::BadHeader),
+    }
+    if !(res > 0.0 && res.is_finite()) {
+        return Err(BtError::BadResolution);
+    }
+    Ok(BtHeader {
+        size,
+        resolution: res,
+        data_offset: i,
+    })
+}
+
+/// Reads a `.bt` file into `tree`, replacing its contents and resolution
+/// (the sensor model stays the tree's). Leaves get the clamping bounds as
+/// OctoMap's reader gives them; the structure is kept as stored (call
+/// [`Octree::prune`] to merge). On error the tree is left empty.
+pub fn read_bt<S: AsRef<[Node]> + AsMut<[Node]>>(tree: &mut Octree<S>, bytes: &[u8]) -> Result<BtHeader, BtError> {
+    let h = read_bt_header(bytes)?;
+    tree.reset(h.resolution).map_err(|_| BtError::BadResolution)?;
+    if h.size == 0 {
+        return Ok(h);
+    }
+    let data = &bytes[h.data_offset..];
+    let mut pos = 0usize;
+    let mut read = 1u64;
+    let r = {
+        let mut c = tree.ctx();
+        let (min, max) = (c.lo.min.to_bits(), c.lo.max.to_bits());
+        read_node(&mut c, 0, 0, data, &mut pos, &mut read, min, max)
+    };
+    let r = r.and_then(|_| {
+        if read != h.size {
+            Err(BtError::SizeMismatch { header: h.size, read })
+        } else {
+            Ok(h)
+        }
+    });
+    if r.is_err() {
+        tree.clear();
+    }
+    r
+}
+
+#[allow(clippy::too_many_arguments)]
+fn read_node(
+    c: &mut super::tree::Ctx<'_>,
+    s: u32,
+    d: u8,
+    data: &[u8],
+    pos: &mut usize,
+    read: &mut u64,
+    min: u32,
+    max: u32,
+) -> Result<(), BtError> {
+    if d >= TREE_DEPTH {
+        return Err(BtError::TooDeep);
+    }
+    let b0 = *data.get(*pos).ok_or(BtError::Truncated)?;
+    let b1 = *data.get(*pos + 1).ok_or(BtError::Truncated)?;
+    *pos += 2;
+    let bits = u16::from(b0) | (u16::from(b1) << 8);
+    if bits == 0 {
+        // A node flagged as having children but listing none: OctoMap's reader
+        // leaves the root at its default (occupied) value and gives any other
+        // such node the maximum over no children (-FLT_MAX), i.e. free.
+        c.n[s as usize].b = if d == 0 { max } else { min };
+        return Ok(());
+    }
+    let leafy = d + 1 == TREE_DEPTH;
+    let b = c.alloc_children(d).ok_or(BtError::OutOfNodes)?;
+    c.n[s as usize].a = b;
+    for j in 0..8 {
+        let code = (bits >> (2 * j)) & 3;
+        if code == 0 {
+            continue;
+        }
+        *read += 1;
+        let v = match code {
+            1 => min,
+            2 => max,
+            _ => {
+                if leafy {
+                    return Err(BtError::TooDeep);
+                }
+                UNKNOWN
+            }
+        };
+        c.set_child_bits(b, d, j, v);
+    }
+    for j in 0..8 {
+        if (bits >> (2 * j)) & 3 == 3 {
+            read_node(c, b + j as u32, d + 1, data, pos, read, min, max)?;
+        }
+    }
+    c.set_max_of_children(s, d);
+    Ok(())
+}
+
+impl From<OctreeError> for BtError {
+    fn from(_: OctreeError) -> Self {
+        BtError::OutOfNodes
+    }
+}

@@ -1,0 +1,1151 @@
+//! The fixed-capacity occupancy octree Λ: a pool of 8-byte index-linked nodes
+//! in caller-owned storage, with OctoMap's update, pruning and query semantics.
+//!
+//! ## Layout
+//! The pool is a slice of [`Node`]s (8 bytes, `align 4`). Slot 0 is the root.
+//! Every other slot belongs to a *block* holding the children of one node:
+//!
+//! - an **inner block** is 8 consecutive nodes, one per child of a node at
+//!   depth 0..=14; each child slot holds `(first index of its own children's
+//!   block or NONE, log-odds bits)`;
+//! - a **leaf block** is 4 consecutive nodes holding the 8 log-odds values of
+//!   the depth-16 children of a depth-15 node, two per node (voxels have no
+//!   children, so they need no index).
+//!
+//! An unknown child is a reserved NaN bit pattern. Freed blocks (after
+//! pruning) go on one free list per block size; a free inner block is split
+//! into two leaf blocks when no leaf block is left. Bytes in use are
+//! `8 · (1 + 8 · inner blocks + 4 · leaf blocks)`.
+//!
+//! ## Invariants
+//! A slot with children has at least one known child and holds the maximum of
+//! its known children's log-odds (OctoMap's `updateOccupancyChildren`). Every
+//! update path ends by *canonicalising* the nodes it passed: a node whose eight
+//! children are known, childless and equal is pruned to a leaf holding that
+//! value (OctoMap's `pruneNode`); a node left without known children returns to
+//! unknown. When an allocation fails midway, the same canonicalisation runs on
+//! the way out, so the tree is valid and every voxel is either fully updated
+//! or untouched.
+
+use super::key::{Grid, GridError, Key, TREE_DEPTH, cells_per_axis};
+use super::params::{LogOddsModel, OccupancyParams, ParamError, bernoulli_entropy, probability};
+use crate::math::Vec3;
+
+/// "No children" in a slot's index field.
+pub(crate) const NONE: u32 = u32::MAX;
+/// "Unknown" in a value field: a NaN that no arithmetic on finite values makes.
+pub(crate) const UNKNOWN: u32 = 0x7FC0_5A5A;
+
+/// One 8-byte cell of the node pool (see the module docs for its two uses).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Node {
+    pub(crate) a: u32,
+    pub(crate) b: u32,
+}
+
+impl Node {
+    /// An unused / unknown node. Pools may start with any content: the tree
+    /// initialises every block it hands out.
+    pub const EMPTY: Node = Node { a: NONE, b: UNKNOWN };
+}
+
+impl Default for Node {
+    fn default() -> Self {
+        Node::EMPTY
+    }
+}
+
+/// Errors of octree operations.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OctreeError {
+    /// The node pool is full. The tree is valid; the operation that failed
+    /// was not applied (or, for a scan, applied in part, see the integrators).
+    OutOfNodes,
+    /// The storage holds fewer than [`Octree::MIN_NODES`] nodes.
+    StorageTooSmall,
+    /// The storage holds more nodes than 32-bit indices can address.
+    StorageTooLarge,
+    /// Bad resolution.
+    Grid(GridError),
+    /// Bad occupancy probabilities.
+    Params(ParamError),
+    /// A point outside the addressable range, or not finite.
+    OutOfRange,
+}
+
+impl core::fmt::Display for OctreeError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        match self {
+            OctreeError::OutOfNodes => f.write_str("octree node pool exhausted"),
+            OctreeError::StorageTooSmall => f.write_str("octree storage too small"),
+            OctreeError::StorageTooLarge => f.write_str("octree storage exceeds 32-bit indexing"),
+            OctreeError::Grid(e) => write!(f, "{e}"),
+            OctreeError::Params(e) => write!(f, "{e}"),
+            OctreeError::OutOfRange => f.write_str("point outside the octree's addressable range"),
+        }
+    }
+}
+
+impl core::error::Error for OctreeError {}
+
+impl From<GridError> for OctreeError {
+    fn from(e: GridError) -> Self {
+        OctreeError::Grid(e)
+    }
+}
+
+impl From<ParamError> for OctreeError {
+    fn from(e: ParamError) -> Self {
+        OctreeError::Params(e)
+    }
+}
+
+/// Occupancy state of a voxel.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Occupancy {
+    /// Not in the map.
+    Unknown,
+    /// Known and below the occupancy threshold.
+    Free,
+    /// Known and at or above the occupancy threshold.
+    Occupied,
+}
+
+/// A leaf of the tree (a voxel at depth 16, or a pruned node covering
+/// `8^(16 − depth)` voxels of equal value).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Leaf {
+    /// Key of the leaf's minimum-corner voxel.
+    pub key: Key,
+    /// Depth (16 = a single voxel).
+    pub depth: u8,
+    /// Log-odds of every voxel the leaf covers.
+    pub log_odds: f32,
+}
+
+impl Leaf {
+    /// Voxels per axis the leaf covers.
+    pub fn cells_per_axis(&self) -> u32 {
+        cells_per_axis(self.depth)
+    }
+
+    /// Number of finest-level voxels the leaf covers.
+    pub fn voxel_count(&self) -> u64 {
+        let c = u64::from(self.cells_per_axis());
+        c * c * c
+    }
+
+    /// True when the leaf covers `key`.
+    pub fn contains(&self, key: Key) -> bool {
+        key.at_depth(self.depth) == self.key
+    }
+}
+
+/// A node found by [`Octree::search_depth`].
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct NodeInfo {
+    /// Minimum-corner key.
+    pub key: Key,
+    /// Depth of the node.
+    pub depth: u8,
+    /// Log-odds: the node's own for a leaf, the maximum over its children
+    /// otherwise.
+    pub log_odds: f32,
+    /// True when the node has no children.
+    pub is_leaf: bool,
+}
+
+/// Construction parameters of an octree.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct OctreeConfig {
+    /// Voxel edge in metres.
+    pub resolution: f64,
+    /// Sensor model.
+    pub occupancy: OccupancyParams,
+}
+
+impl OctreeConfig {
+    /// OctoMap's default sensor model at `resolution`.
+    pub fn new(resolution: f64) -> OctreeConfig {
+        OctreeConfig {
+            resolution,
+            occupancy: OccupancyParams::default(),
+        }
+    }
+}
+
+/// Allocator state of the pool.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct Alloc {
+    bump: u32,
+    free_inner: u32,
+    free_leaf: u32,
+    pub(crate) inner: u32,
+    pub(crate) leaf: u32,
+}
+
+impl Alloc {
+    fn new() -> Alloc {
+        Alloc {
+            bump: 1,
+            free_inner: NONE,
+            free_leaf: NONE,
+            inner: 0,
+            leaf: 0,
+        }
+    }
+}
+
+/// Mutable view of the pool plus the model: the engine every update runs on.
+pub(crate) struct Ctx<'p> {
+    pub(crate) n: &'p mut [Node],
+    pub(crate) al: &'p mut Alloc,
+    pub(crate) lo: LogOddsModel,
+}
+
+/// Reads log-odds bits of child `j` from the leaf block at `b`.
+#[inline(always)]
+pub(crate) fn leaf_bits(n: &[Node], b: u32, j: usize) -> u32 {
+    let node = n[b as usize + (j >> 1)];
+    if j & 1 == 0 { node.a } else { node.b }
+}
+
+#[inline(always)]
+fn set_leaf_bits(n: &mut [Node], b: u32, j: usize, v: u32) {
+    let node = &mut n[b as usize + (j >> 1)];
+    if j & 1 == 0 {
+        node.a = v;
+    } else {
+        node.b = v;
+    }
+}
+
+#[inline(always)]
+pub(crate) fn known(bits: u32) -> Option<f32> {
+    if bits == UNKNOWN {
+        None
+    } else {
+        Some(f32::from_bits(bits))
+    }
+}
+
+/// What a sweep decides for one node (see [`Ctx::sweep`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(crate) enum Verdict {
+    /// Leave the node's voxels alone.
+    Skip,
+    /// Every voxel of the node is crossed by a ray: one miss each.
+    Miss,
+    /// The voxel holds a ray endpoint: one hit (voxels only).
+    Hit,
+    /// Decide per child; the byte is a hint handed to the children.
+    Split(u8),
+}
+
+/// Classifier driving a top-down sweep.
+pub(crate) trait Sweep {
+    /// Classifies the node at `depth` whose minimum-corner key is `key`; at
+    /// depth 16 it must not return `Split`.
+    fn classify(&mut self, key: Key, depth: u8, hint: u8) -> Verdict;
+}
+
+/// Voxels updated by a sweep so far.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct SweepCount {
+    /// Finest-level voxels given a miss.
+    pub free_voxels: u64,
+    /// Voxels given a hit.
+    pub occupied_voxels: u64,
+}
+
+impl<'p> Ctx<'p> {
+    fn alloc_inner(&mut self) -> Option<u32> {
+        let b = if self.al.free_inner != NONE {
+            let b = self.al.free_inner;
+            self.al.free_inner = self.n[b as usize].a;
+            b
+        } else if (self.n.len() as u64) >= u64::from(self.al.bump) + 8 {
+            let b = self.al.bump;
+            self.al.bump += 8;
+            b
+        } else {
+            return None;
+        };
+        self.n[b as usize..b as usize + 8].fill(Node::EMPTY);
+        self.al.inner += 1;
+        Some(b)
+    }
+
+    fn alloc_leaf(&mut self) -> Option<u32> {
+        let b = if self.al.free_leaf != NONE {
+            let b = self.al.free_leaf;
+            self.al.free_leaf = self.n[b as usize].a;
+            b
+        } else if (self.n.len() as u64) >= u64::from(self.al.bump) + 4 {
+            let b = self.al.bump;
+            self.al.bump += 4;
+            b
+        } else if self.al.free_inner != NONE {
+            // Split a free inner block into two leaf blocks.
+            let b = self.al.free_inner;
+            self.al.free_inner = self.n[b as usize].a;
+            self.n[b as usize + 4].a = self.al.free_leaf;
+            self.al.free_leaf = b + 4;
+            b
+        } else {
+            return None;
+        };
+        self.n[b as usize..b as usize + 4].fill(Node {
+            a: UNKNOWN,
+            b: UNKNOWN,
+        });
+        self.al.leaf += 1;
+        Some(b)
+    }
+
+    fn free_block(&mut self, b: u32, child_depth: u8) {
+        if child_depth == TREE_DEPTH {
+            self.n[b as usize].a = self.al.free_leaf;
+            self.al.free_leaf = b;
+            self.al.leaf -= 1;
+        } else {
+            self.n[b as usize].a = self.al.free_inner;
+            self.al.free_inner = b;
+            self.al.inner -= 1;
+        }
+    }
+
+    /// Restores the invariants of slot `s` (depth `d` < 16) after its children
+    /// changed: prune, forget, or recompute the maximum.
+    pub(crate) fn canonicalize(&mut self, s: u32, d: u8) {
+        let c = self.n[s as usize].a;
+        if c == NONE {
+            return;
+        }
+        let mut count = 0u32;
+        let mut max = -f32::MAX;
+        let mut first = 0.0f32;
+        let mut equal = true;
+        let mut all_leaves = true;
+        if d + 1 == TREE_DEPTH {
+            for j in 0..8 {
+                if let Some(v) = known(leaf_bits(self.n, c, j)) {
+                    if count == 0 {
+                        first = v;
+                    } else if v != first {
+                        equal = false;
+                    }
+                    if v > max {
+                        max = v;
+                    }
+                    count += 1;
+                }
+            }
+        } else {
+            for j in 0..8 {
+                let ch = self.n[c as usize + j];
+                if let Some(v) = known(ch.b) {
+                    if count == 0 {
+                        first = v;
+                    } else if v != first {
+                        equal = false;
+                    }
+                    if v > max {
+                        max = v;
+                    }
+                    if ch.a != NONE {
+                        all_leaves = false;
+                    }
+                    count += 1;
+                }
+            }
+        }
+        if count == 0 {
+            self.free_block(c, d + 1);
+            self.n[s as usize] = Node::EMPTY;
+        } else if count == 8 && all_leaves && equal {
+            self.free_block(c, d + 1);
+            self.n[s as usize] = Node {
+                a: NONE,
+                b: first.to_bits(),
+            };
+        } else {
+            self.n[s as usize].b = max.to_bits();
+        }
+    }
+
+    /// Gives slot `s` (depth `d` < 16) a child block, expanding a pruned leaf
+    /// into eight copies of itself (OctoMap's `expandNode`).
+    fn ensure_children(&mut self, s: u32, d: u8) -> Result<u32, OctreeError> {
+        let node = self.n[s as usize];
+        if node.a != NONE {
+            return Ok(node.a);
+        }
+        let leafy = d + 1 == TREE_DEPTH;
+        let b = if leafy {
+            self.alloc_leaf()
+        } else {
+            self.alloc_inner()
+        }
+        .ok_or(OctreeError::OutOfNodes)?;
+        if node.b != UNKNOWN {
+            if leafy {
+                self.n[b as usize..b as usize + 4].fill(Node {
+                    a: node.b,
+                    b: node.b,
+                });
+            } else {
+                self.n[b as usize..b as usize + 8].fill(Node {
+                    a: NONE,
+                    b: node.b,
+                });
+            }
+        }
+        self.n[s as usize].a = b;
+        Ok(b)
+    }
+
+    /// Applies `delta` to every voxel under slot `s` (depth `d` ≤ 15; unknown
+    /// voxels become known). Allocates nothing.
+    pub(crate) fn update_subtree(&mut self, s: u32, d: u8, delta: f32) {
+        let node = self.n[s as usize];
+        if node.a == NONE {
+            self.n[s as usize].b = self.lo.update(known(node.b), delta).to_bits();
+            return;
+        }
+        if d + 1 == TREE_DEPTH {
+            for j in 0..8 {
+                let v = self.lo.update(known(leaf_bits(self.n, node.a, j)), delta);
+                set_leaf_bits(self.n, node.a, j, v.to_bits());
+            }
+        } else {
+            for j in 0..8 {
+                self.update_subtree(node.a + j as u32, d + 1, delta);
+            }
+        }
+        self.canonicalize(s, d);
+    }
+
+    /// OctoMap's `updateNode(key, delta)` without lazy evaluation: descend,
+    /// creating or expanding nodes, update the voxel, canonicalise upwards.
+    pub(crate) fn update_key(&mut self, key: Key, delta: f32) -> Result<f32, OctreeError> {
+        let mut path = [0u32; TREE_DEPTH as usize];
+        let mut s = 0u32;
+        let mut result = Err(OctreeError::OutOfNodes);
+        let mut depth_reached = 0usize;
+        for d in 0..TREE_DEPTH {
+            path[d as usize] = s;
+            depth_reached = d as usize + 1;
+            let b = match self.ensure_children(s, d) {
+                Ok(b) => b,
+                Err(e) => {
+                    depth_reached = d as usize;
+                    result = Err(e);
+                    break;
+                }
+            };
+            let j = key.child_index(d);
+            if d + 1 == TREE_DEPTH {
+                let v = self.lo.update(known(leaf_bits(self.n, b, j)), delta);
+                set_leaf_bits(self.n, b, j, v.to_bits());
+                result = Ok(v);
+            } else {
+                s = b + j as u32;
+            }
+        }
+        for d in (0..depth_reached).rev() {
+            self.canonicalize(path[d], d as u8);
+        }
+        result
+    }
+
+    /// Sets one voxel's log-odds (clamped), like OctoMap's `setNodeValue`.
+    pub(crate) fn set_key(&mut self, key: Key, value: f32) -> Result<f32, OctreeError> {
+        let v = self.lo.clamp(value);
+        let mut path = [0u32; TREE_DEPTH as usize];
+        let mut s = 0u32;
+        let mut result = Err(OctreeError::OutOfNodes);
+        let mut depth_reached = 0usize;
+        for d in 0..TREE_DEPTH {
+            path[d as usize] = s;
+            depth_reached = d as usize + 1;
+            let b = match self.ensure_children(s, d) {
+                Ok(b) => b,
+                Err(e) => {
+                    depth_reached = d as usize;
+                    result = Err(e);
+                    break;
+                }
+            };
+            let j = key.child_index(d);
+            if d + 1 == TREE_DEPTH {
+                set_leaf_bits(self.n, b, j, v.to_bits());
+                result = Ok(v);
+            } else {
+                s = b + j as u32;
+            }
+        }
+        for d in (0..depth_reached).rev() {
+            self.canonicalize(path[d], d as u8);
+        }
+        result
+    }
+
+    /// Top-down sweep from the root driven by `sw`. On pool exhaustion the
+    /// sweep stops; every node on the way out is canonicalised.
+    pub(crate) fn sweep<W: Sweep>(&mut self, sw: &mut W, count: &mut SweepCount) -> Result<(), OctreeError> {
+        self.sweep_node(0, 0, Key([0, 0, 0]), 0, sw, count)
+    }
+
+    fn sweep_node<W: Sweep>(
+        &mut self,
+        s: u32,
+        d: u8,
+        key: Key,
+        hint: u8,
+        sw: &mut W,
+        count: &mut SweepCount,
+    ) -> Result<(), OctreeError> {
+        match sw.classify(key, d, hint) {
+            Verdict::Skip => Ok(()),
+            Verdict::Miss => {
+                self.update_subtree(s, d, self.lo.miss);
+                let c = u64::from(cells_per_axis(d));
+                count.free_voxels += c * c * c;
+                Ok(())
+            }
+            Verdict::Hit => {
+                self.update_subtree(s, d, self.lo.hit);
+                let c = u64::from(cells_per_axis(d));
+                count.occupied_voxels += c * c * c;
+                Ok(())
+            }
+            Verdict::Split(h) => {
+                let b = self.ensure_children(s, d)?;
+                let mut r = Ok(());
+                if d + 1 == TREE_DEPTH {
+                    for j in 0..8 {
+                        let delta = match sw.classify(key.child(j, d), TREE_DEPTH, h) {
+                            Verdict::Miss => {
+                                count.free_voxels += 1;
+                                self.lo.miss
+                            }
+                            Verdict::Hit => {
+                                count.occupied_voxels += 1;
+                                self.lo.hit
+                            }
+                            _ => continue,
+                        };
+                        let v = self.lo.update(known(leaf_bits(self.n, b, j)), delta);
+                        set_leaf_bits(self.n, b, j, v.to_bits());
+                    }
+                } else {
+                    for j in 0..8 {
+                        r = self.sweep_node(b + j as u32, d + 1, key.child(j, d), h, sw, count);
+                        if r.is_err() {
+                            break;
+                        }
+                    }
+                }
+                self.canonicalize(s, d);
+                r
+            }
+        }
+    }
+
+    /// A fresh child block (all unknown) for a node at depth `d` < 16.
+    pub(crate) fn alloc_children(&mut self, d: u8) -> Option<u32> {
+        if d + 1 == TREE_DEPTH {
+            self.alloc_leaf()
+        } else {
+            self.alloc_inner()
+        }
+    }
+
+    /// Sets the value bits of child `j` in the block `b` of a depth-`d` node.
+    pub(crate) fn set_child_bits(&mut self, b: u32, d: u8, j: usize, v: u32) {
+        if d + 1 == TREE_DEPTH {
+            set_leaf_bits(self.n, b, j, v);
+        } else {
+            self.n[b as usize + j].b = v;
+        }
+    }
+
+    /// Sets slot `s` to the maximum of its known children without pruning.
+    pub(crate) fn set_max_of_children(&mut self, s: u32, d: u8) {
+        let c = self.n[s as usize].a;
+        if c == NONE {
+            return;
+        }
+        let mut max = -f32::MAX;
+        for j in 0..8 {
+            let bits = if d + 1 == TREE_DEPTH {
+                leaf_bits(self.n, c, j)
+            } else {
+                self.n[c as usize + j].b
+            };
+            if let Some(v) = known(bits) {
+                if v > max {
+                    max = v;
+                }
+            }
+        }
+        self.n[s as usize].b = max.to_bits();
+    }
+
+    /// Canonicalises the whole subtree under `s` bottom-up.
+    fn prune_rec(&mut self, s: u32, d: u8) {
+        let c = self.n[s as usize].a;
+        if c == NONE {
+            return;
+        }
+        if d + 1 < TREE_DEPTH {
+            for j in 0..8 {
+                self.prune_rec(c + j as u32, d + 1);
+            }
+        }
+        self.canonicalize(s, d);
+    }
+}
+
+/// The occupancy octree Λ over caller-owned storage `S` (a `&mut [Node]`, a
+/// `Vec<Node>`, a `[Node; N]`…). See the module docs of [`crate::octree`].
+pub struct Octree<S> {
+    pub(crate) pool: S,
+    pub(crate) grid: Grid,
+    pub(crate) params: OccupancyParams,
+    pub(crate) lo: LogOddsModel,
+    pub(crate) al: Alloc,
+}
+
+impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
+    /// Smallest usable pool: the root and one block.
+    pub const MIN_NODES: usize = 9;
+
+    /// An empty tree over `storage` (its contents are ignored).
+    pub fn new(mut storage: S, config: OctreeConfig) -> Result<Self, OctreeError> {
+        let grid = Grid::new(config.resolution)?;
+        let lo = LogOddsModel::new(&config.occupancy)?;
+        let len = storage.as_ref().len();
+        if len < Self::MIN_NODES {
+            return Err(OctreeError::StorageTooSmall);
+        }
+        if len > (u32::MAX - 16) as usize {
+            return Err(OctreeError::StorageTooLarge);
+        }
+        storage.as_mut()[0] = Node::EMPTY;
+        Ok(Octree {
+            pool: storage,
+            grid,
+            params: config.occupancy,
+            lo,
+            al: Alloc::new(),
+        })
+    }
+
+    /// Empties the tree (keeps the storage and configuration).
+    pub fn clear(&mut self) {
+        self.pool.as_mut()[0] = Node::EMPTY;
+        self.al = Alloc::new();
+    }
+
+    /// Empties the tree and changes its resolution.
+    pub fn reset(&mut self, resolution: f64) -> Result<(), OctreeError> {
+        self.grid = Grid::new(resolution)?;
+        self.clear();
+        Ok(())
+    }
+
+    /// Gives the storage back.
+    pub fn into_storage(self) -> S {
+        self.pool
+    }
+
+    pub(crate) fn ctx(&mut self) -> Ctx<'_> {
+        Ctx {
+            n: self.pool.as_mut(),
+            al: &mut self.al,
+            lo: self.lo,
+        }
+    }
+}
+
+impl<S: AsRef<[Node]>> Octree<S> {
+    pub(crate) fn nodes(&self) -> &[Node] {
+        self.pool.as_ref()
+    }
+
+    /// The metric grid (resolution, key ↔ coordinate).
+    pub fn grid(&self) -> &Grid {
+        &self.grid
+    }
+
+    /// Voxel edge in metres.
+    pub fn resolution(&self) -> f64 {
+        self.grid.resolution()
+    }
+
+    /// The sensor-model probabilities.
+    pub fn params(&self) -> &OccupancyParams {
+        &self.params
+    }
+
+    /// The log-odds model: hit and miss increments, clamping bounds and the
+    /// occupancy threshold, as `f32` log-odds.
+    pub fn log_odds_model(&self) -> &LogOddsModel {
+        &self.lo
+    }
+
+    /// The key of the voxel containing `p` (`None` out of range / not finite).
+    pub fn key_of(&self, p: &Vec3) -> Option<Key> {
+        self.grid.point_to_key(p)
+    }
+
+    /// Centre of a voxel.
+    pub fn center_of(&self, key: Key) -> Vec3 {
+        self.grid.key_to_point(key)
+    }
+
+    /// True when the tree holds no known voxel.
+    pub fn is_empty(&self) -> bool {
+        self.nodes()[0].b == UNKNOWN
+    }
+
+    /// The leaf covering `key`: a voxel, or a pruned coarser node whose value
+    /// every voxel inside shares. `None` when the voxel is unknown.
+    #[inline]
+    pub fn search(&self, key: Key) -> Option<Leaf> {
+        let n = self.nodes();
+        let mut s = 0u32;
+        for d in 0..TREE_DEPTH {
+            let node = n[s as usize];
+            let v = known(node.b)?;
+            if node.a == NONE {
+                return Some(Leaf {
+                    key: key.at_depth(d),
+                    depth: d,
+                    log_odds: v,
+                });
+            }
+            let j = key.child_index(d);
+            if d + 1 == TREE_DEPTH {
+                return known(leaf_bits(n, node.a, j)).map(|v| Leaf {
+                    key,
+                    depth: TREE_DEPTH,
+                    log_odds: v,
+                });
+            }
+            s = node.a + j as u32;
+        }
+        None
+    }
+
+    /// The node on the path to `key` at depth `max_depth`, or the leaf above
+    /// it. Inner nodes report the maximum log-odds of their children, so a
+    /// value below the occupancy threshold proves every known voxel inside free.
+    pub fn search_depth(&self, key: Key, max_depth: u8) -> Option<NodeInfo> {
+        let n = self.nodes();
+        let max_depth = max_depth.min(TREE_DEPTH);
+        let mut s = 0u32;
+        for d in 0..TREE_DEPTH {
+            let node = n[s as usize];
+            let v = known(node.b)?;
+            if node.a == NONE || d == max_depth {
+                return Some(NodeInfo {
+                    key: key.at_depth(d),
+                    depth: d,
+                    log_odds: v,
+                    is_leaf: node.a == NONE,
+                });
+            }
+            let j = key.child_index(d);
+            if d + 1 == TREE_DEPTH {
+                return known(leaf_bits(n, node.a, j)).map(|v| NodeInfo {
+                    key,
+                    depth: TREE_DEPTH,
+                    log_odds: v,
+                    is_leaf: true,
+                });
+            }
+            s = node.a + j as u32;
+        }
+        None
+    }
+
+    /// Log-odds of a voxel, `None` when unknown.
+    #[inline]
+    pub fn log_odds(&self, key: Key) -> Option<f32> {
+        self.search(key).map(|l| l.log_odds)
+    }
+
+    /// Occupancy state of a voxel.
+    pub fn occupancy(&self, key: Key) -> Occupancy {
+        match self.log_odds(key) {
+            None => Occupancy::Unknown,
+            Some(l) if self.lo.is_occupied(l) => Occupancy::Occupied,
+            Some(_) => Occupancy::Free,
+        }
+    }
+
+    /// Occupancy state at a point (unknown outside the addressable range).
+    pub fn occupancy_at(&self, p: &Vec3) -> Occupancy {
+        match self.key_of(p) {
+            Some(k) => self.occupancy(k),
+            None => Occupancy::Unknown,
+        }
+    }
+
+    /// True when the voxel is known and occupied.
+    pub fn is_occupied(&self, key: Key) -> bool {
+        self.occupancy(key) == Occupancy::Occupied
+    }
+
+    /// True when the voxel is known and free.
+    pub fn is_free(&self, key: Key) -> bool {
+        self.occupancy(key) == Occupancy::Free
+    }
+
+    /// True when the voxel is not in the map.
+    pub fn is_unknown(&self, key: Key) -> bool {
+        self.search(key).is_none()
+    }
+
+    /// Occupancy probability of a voxel; unknown voxels give `None` (callers
+    /// computing information gain treat them as 0.5).
+    pub fn probability(&self, key: Key) -> Option<f32> {
+        self.log_odds(key).map(probability)
+    }
+
+    /// Bernoulli entropy (Eq 7, nats) of a voxel; unknown voxels give ln 2.
+    pub fn entropy(&self, key: Key) -> f32 {
+        bernoulli_entropy(self.probability(key).unwrap_or(0.5))
+    }
+
+    /// Every leaf of the tree, depth first in child order.
+    pub fn leaves(&self) -> super::iter::Leaves<'_> {
+        super::iter::Leaves::new(self.nodes(), Key([0, 0, 0]), Key([u16::MAX; 3]), TREE_DEPTH)
+    }
+
+    /// The leaves intersecting the key box `[min, max]` (inclusive), each
+    /// reported whole (a pruned leaf may extend beyond the box).
+    pub fn leaves_in_box(&self, min: Key, max: Key) -> super::iter::Leaves<'_> {
+        super::iter::Leaves::new(self.nodes(), min, max, TREE_DEPTH)
+    }
+
+    /// As [`Octree::leaves_in_box`], treating nodes at `max_depth` as leaves
+    /// (their log-odds is then the maximum of their children).
+    pub fn leaves_in_box_to_depth(&self, min: Key, max: Key, max_depth: u8) -> super::iter::Leaves<'_> {
+        super::iter::Leaves::new(self.nodes(), min, max, max_depth)
+    }
+
+    /// The leaves intersecting a metric box; empty when the box is empty, not
+    /// finite or out of range.
+    pub fn leaves_in_aabb(&self, b: &crate::math::Aabb) -> super::iter::Leaves<'_> {
+        match self.grid.box_keys(&b.min, &b.max) {
+            Some((lo, hi)) => self.leaves_in_box(lo, hi),
+            None => super::iter::Leaves::empty(self.nodes()),
+        }
+    }
+
+    /// Number of known nodes, inner and leaf (OctoMap's `size()`); walks the tree.
+    pub fn num_nodes(&self) -> usize {
+        let n = self.nodes();
+        if n[0].b == UNKNOWN {
+            return 0;
+        }
+        1 + count_nodes(n, n[0].a, 0)
+    }
+
+    /// Number of leaves (voxels and pruned nodes); walks the tree.
+    pub fn num_leaves(&self) -> usize {
+        self.leaves().count()
+    }
+
+    /// Bytes of the pool in use: the root and every live block.
+    pub fn bytes_used(&self) -> usize {
+        8 * (1 + 8 * self.al.inner as usize + 4 * self.al.leaf as usize)
+    }
+
+    /// Bytes of the whole pool.
+    pub fn capacity_bytes(&self) -> usize {
+        8 * self.nodes().len()
+    }
+
+    /// Nodes of the pool in use (8-byte cells).
+    pub fn pool_cells_used(&self) -> usize {
+        self.bytes_used() / 8
+    }
+
+    /// Live inner blocks (8 cells each) and leaf blocks (4 cells each).
+    pub fn blocks_used(&self) -> (usize, usize) {
+        (self.al.inner as usize, self.al.leaf as usize)
+    }
+}
+
+fn count_nodes(n: &[Node], b: u32, d: u8) -> usize {
+    if b == NONE {
+        return 0;
+    }
+    let mut c = 0;
+    if d + 1 == TREE_DEPTH {
+        for j in 0..8 {
+            if leaf_bits(n, b, j) != UNKNOWN {
+                c += 1;
+            }
+        }
+    } else {
+        for j in 0..8 {
+            let ch = n[b as usize + j];
+            if ch.b != UNKNOWN {
+                c += 1 + count_nodes(n, ch.a, d + 1);
+            }
+        }
+    }
+    c
+}
+
+impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
+    /// Adds `delta` to a voxel's log-odds with OctoMap's `updateNode`
+    /// semantics (clamping, early abort at the bounds, pruning on the way up).
+    /// Returns the new value.
+    pub fn update(&mut self, key: Key, delta: f32) -> Result<f32, OctreeError> {
+        if !delta.is_finite() {
+            return Err(OctreeError::OutOfRange);
+        }
+        if let Some(l) = self.search(key) {
+            let v = l.log_odds;
+            if (delta >= 0.0 && v >= self.lo.max) || (delta <= 0.0 && v <= self.lo.min) {
+                return Ok(v);
+            }
+        }
+        self.ctx().update_key(key, delta)
+    }
+
+    /// Integrates one hit (`occupied`) or miss into a voxel.
+    pub fn integrate(&mut self, key: Key, occupied: bool) -> Result<f32, OctreeError> {
+        let d = if occupied { self.lo.hit } else { self.lo.miss };
+        self.update(key, d)
+    }
+
+    /// Integrates one hit or miss at a point.
+    pub fn integrate_point(&mut self, p: &Vec3, occupied: bool) -> Result<f32, OctreeError> {
+        let k = self.key_of(p).ok_or(OctreeError::OutOfRange)?;
+        self.integrate(k, occupied)
+    }
+
+    /// Sets a voxel's log-odds, clamped to the bounds (OctoMap's `setNodeValue`).
+    pub fn set_log_odds(&mut self, key: Key, value: f32) -> Result<f32, OctreeError> {
+        if !value.is_finite() {
+            return Err(OctreeError::OutOfRange);
+        }
+        self.ctx().set_key(key, value)
+    }
+
+    /// Prunes every node whose eight children are identical leaves, bottom-up,
+    /// and recomputes inner values. The update paths keep the tree pruned; this
+    /// is for trees imported without pruning.
+    pub fn prune(&mut self) {
+        let mut c = self.ctx();
+        c.prune_rec(0, 0);
+    }
+
+    pub(crate) fn sweep<W: Sweep>(&mut self, sw: &mut W, count: &mut SweepCount) -> Result<(), OctreeError> {
+        self.ctx().sweep(sw, count)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::*;
+    use crate::rng::Prng;
+    use std::vec;
+    use std::vec::Vec;
+
+    fn tree(nodes: usize, res: f64) -> Octree<Vec<Node>> {
+        Octree::new(vec![Node::EMPTY; nodes], OctreeConfig::new(res)).unwrap()
+    }
+
+    #[test]
+    fn node_is_at_most_eight_bytes() {
+        std::println!("size_of::<Node>() = {}", core::mem::size_of::<Node>());
+        assert!(core::mem::size_of::<Node>() <= 8);
+    }
+
+    #[test]
+    fn empty_tree_is_unknown_everywhere() {
+        let t = tree(64, 0.01);
+        assert!(t.is_empty());
+        assert_eq!(t.num_nodes(), 0);
+        assert_eq!(t.occupancy(Key::new(1, 2, 3)), Occupancy::Unknown);
+        assert_eq!(t.leaves().count(), 0);
+        assert!((t.entropy(Key::new(0, 0, 0)) - core::f32::consts::LN_2).abs() < 1e-6);
+        assert_eq!(t.bytes_used(), 8);
+    }
+
+    #[test]
+    fn single_update_creates_a_path_of_seventeen_nodes() {
+        let mut t = tree(1000, 0.01);
+        let k = t.key_of(&Vec3::new(0.123, -0.4, 1.0)).unwrap();
+        let v = t.integrate(k, true).unwrap();
+        assert_eq!(v, t.log_odds_model().hit);
+        assert_eq!(t.num_nodes(), 17);
+        assert_eq!(t.occupancy(k), Occupancy::Occupied);
+        let mut other = k;
+        other.0[0] ^= 1;
+        assert_eq!(t.occupancy(other), Occupancy::Unknown);
+        // Inner nodes hold the max of their children.
+        let root = t.search_depth(k, 0).unwrap();
+        assert_eq!(root.log_odds, v);
+        assert!(!root.is_leaf);
+        // 15 inner blocks and one leaf block.
+        assert_eq!(t.blocks_used(), (15, 1));
+        assert_eq!(t.bytes_used(), 8 * (1 + 15 * 8 + 4));
+    }
+
+    #[test]
+    fn log_odds_update_and_clamping_follow_octomap() {
+        let mut t = tree(1000, 0.01);
+        let m = *t.log_odds_model();
+        let k = Key::new(100, 200, 300);
+        let mut want = 0.0f32;
+        for i in 0..12 {
+            let v = t.integrate(k, true).unwrap();
+            want = (want + m.hit).min(m.max);
+            assert_eq!(v, want, "hit {i}");
+        }
+        assert_eq!(t.log_odds(k), Some(m.max));
+        for i in 0..20 {
+            let v = t.integrate(k, false).unwrap();
+            want = (want + m.miss).max(m.min);
+            assert_eq!(v, want, "miss {i}");
+        }
+        assert_eq!(t.log_odds(k), Some(m.min));
+        assert_eq!(t.occupancy(k), Occupancy::Free);
+        assert_eq!(t.set_log_odds(k, 100.0).unwrap(), m.max);
+        assert_eq!(t.set_log_odds(k, -100.0).unwrap(), m.min);
+        assert!(t.update(k, f32::NAN).is_err());
+    }
+
+    #[test]
+    fn eight_equal_siblings_are_pruned_and_expanded_again() {
+        let mut t = tree(1000, 0.01);
+        let base = Key::new(1000, 2000, 3000);
+        for j in 0..8 {
+            t.integrate(base.child(j, 15), false).unwrap();
+        }
+        // The depth-15 node became a leaf: 16 nodes on the path, one pruned leaf.
+        assert_eq!(t.num_nodes(), 16);
+        let leaf = t.search(base).unwrap();
+        assert_eq!(leaf.depth, 15);
+        assert_eq!(leaf.key, base.at_depth(15));
+        assert_eq!(t.blocks_used(), (15, 0));
+        // Updating one voxel expands it again; the siblings keep the value.
+        let k = base.child(3, 15);
+        t.integrate(k, true).unwrap();
+        assert_eq!(t.num_nodes(), 16 + 8);
+        assert_eq!(t.occupancy(k), Occupancy::Occupied);
+        for j in 0..8 {
+            if j != 3 {
+                assert_eq!(t.log_odds(base.child(j, 15)), Some(t.log_odds_model().miss));
+            }
+        }
+    }
+
+    /// Writes random updates into a tree and into a dense array, then checks
+    /// that every query agrees, before and after `prune()` and with the pruned
+    /// structure canonical (no prunable node left).
+    #[test]
+    fn pruning_leaves_every_query_unchanged() {
+        let mut rng = Prng::new(11);
+        let mut t = tree(200_000, 0.01);
+        let m = *t.log_odds_model();
+        const N: usize = 16;
+        let base = Key::new(32760, 32760, 32760);
+        let mut dense = [[[None::<f32>; N]; N]; N];
+        for _ in 0..60_000 {
+            let (x, y, z) = (rng.below(N as u32) as usize, rng.below(N as u32) as usize, rng.below(N as u32) as usize);
+            // Mostly misses so that whole blocks become free and prune.
+            let hit = rng.below(20) == 0;
+            let k = Key::new(base.0[0] + x as u16, base.0[1] + y as u16, base.0[2] + z as u16);
+            let d = if hit { m.hit } else { m.miss };
+            t.update(k, d).unwrap();
+            dense[x][y][z] = Some(m.update(dense[x][y][z], d));
+        }
+        let check = |t: &Octree<Vec<Node>>| {
+            for x in 0..N {
+                for y in 0..N {
+                    for z in 0..N {
+                        let k = Key::new(base.0[0] + x as u16, base.0[1] + y as u16, base.0[2] + z as u16);
+                        assert_eq!(t.log_odds(k), dense[x][y][z]);
+                    }
+                }
+            }
+        };
+        check(&t);
+        let before = t.num_nodes();
+        t.prune();
+        assert_eq!(t.num_nodes(), before, "update paths keep the tree pruned");
+        check(&t);
+        // Leaves tile exactly the known voxels.
+        let total: u64 = t.leaves().map(|l| l.voxel_count()).sum();
+        let known = dense.iter().flatten().flatten().filter(|v| v.is_some()).count() as u64;
+        assert_eq!(total, known);
+        // Some pruning happened (all-miss blocks at the min clamp merge).
+        assert!(t.leaves().any(|l| l.depth < 16));
+    }
+
+    #[test]
+    fn capacity_exhaustion_is_an_error_and_the_tree_stays_valid() {
+        // Root + 15 inner blocks + 1 leaf block = 125 cells: one path exactly.
+        let mut t = tree(125, 0.01);
+        let k1 = Key::new(10, 10, 10);
+        t.integrate(k1, true).unwrap();
+        let cells = t.pool_cells_used();
+        assert_eq!(cells, 125);
+        // A sibling voxel fits (same leaf block); a far voxel does not.
+        let mut k2 = k1;
+        k2.0[0] ^= 1;
+        t.integrate(k2, false).unwrap();
+        let far = Key::new(60000, 60000, 60000);
+        assert_eq!(t.integrate(far, true), Err(OctreeError::OutOfNodes));
+        // Nothing changed, nothing leaked, queries still work.
+        assert_eq!(t.pool_cells_used(), cells);
+        assert_eq!(t.occupancy(far), Occupancy::Unknown);
+        assert_eq!(t.occupancy(k1), Occupancy::Occupied);
+        assert_eq!(t.occupancy(k2), Occupancy::Free);
+        assert_eq!(t.num_nodes(), 18);
+        // Freed space is reused: clearing allows the far voxel.
+        t.clear();
+        t.integrate(far, true).unwrap();
+        assert_eq!(t.occupancy(far), Occupancy::Occupied);
+        assert!(matches!(
+            Octree::new(vec![Node::EMPTY; 3], OctreeConfig::new(0.01)),
+            Err(OctreeError::StorageTooSmall)
+        ));
+    }
+
+    #[test]
+    fn partial_path_failure_releases_blocks() {
+        // Room for the root block chain only partially.
+        let mut t = tree(60, 0.01);
+        assert_eq!(t.integrate(Key::new(1, 2, 3), true), Err(OctreeError::OutOfNodes));
+        assert!(t.is_empty());
+        assert_eq!(t.bytes_used(), 8);
+        assert_eq!(t.blocks_used(), (0, 0));
+    }
+
+    #[test]
+    fn queries_reject_out_of_range_points() {
+        let mut t = tree(1000, 0.01);
+        for p in [
+            Vec3::new(f32::NAN, 0.0, 0.0),
+            Vec3::new(f32::INFINITY, 0.0, 0.0),
+            Vec3::new(1e9, 0.0, 0.0),
+        ] {
+            assert_eq!(t.occupancy_at(&p), Occupancy::Unknown);
+            assert_eq!(t.integrate_point(&p, true), Err(OctreeError::OutOfRange));
+        }
+        assert!(t.is_empty());
+    }
+}
