@@ -135,12 +135,20 @@ mod tests {
         let (k, pose) = AnalyticScene::box_on_table_view();
         let mut img = vec![0u16; k.pixel_count()];
         assert!(s.render(&k, &pose, &mut img));
-        assert!(img.iter().all(|&d| d > 0), "every pixel sees the table or the cube");
+        assert!(
+            img.iter().all(|&d| d > 0),
+            "every pixel sees the table or the cube"
+        );
         // The principal point looks at the cube's centre: its ray enters the top face.
         let c = img[k.cy.round() as usize * k.width as usize + k.cx.round() as usize];
         let eye = pose.translation.vector;
-        let top_dist = (eye - Vec3::new(0.0, 0.0, 0.1)).norm() * (CAMERA_HEIGHT - 0.2) / (CAMERA_HEIGHT - 0.1);
-        assert!((units_to_metres(c) - top_dist).abs() < 0.003, "{}", units_to_metres(c));
+        let top_dist =
+            (eye - Vec3::new(0.0, 0.0, 0.1)).norm() * (CAMERA_HEIGHT - 0.2) / (CAMERA_HEIGHT - 0.1);
+        assert!(
+            (units_to_metres(c) - top_dist).abs() < 0.003,
+            "{}",
+            units_to_metres(c)
+        );
         // Table pixels are farther than the cube's top face.
         let max = *img.iter().max().unwrap();
         let min = *img.iter().min().unwrap();

@@ -114,7 +114,10 @@ impl core::fmt::Write for Line {
 
 impl Line {
     fn new() -> Line {
-        Line { buf: [0; 64], len: 0 }
+        Line {
+            buf: [0; 64],
+            len: 0,
+        }
     }
     fn bytes(&self) -> &[u8] {
         &self.buf[..self.len]
@@ -255,7 +258,12 @@ impl MlView<'_> {
     }
 
     /// Writes the two bytes of an inner node and then its inner children.
-    fn write<E, W: FnMut(&[u8]) -> Result<(), E>>(&self, node: Node, d: u8, out: &mut W) -> Result<(), E> {
+    fn write<E, W: FnMut(&[u8]) -> Result<(), E>>(
+        &self,
+        node: Node,
+        d: u8,
+        out: &mut W,
+    ) -> Result<(), E> {
         let mut bits = 0u16;
         let mut inner = [false; 8];
         for (j, is_inner) in inner.iter_mut().enumerate() {
@@ -331,7 +339,10 @@ pub fn bt_node_count<S: AsRef<[Node]>>(tree: &Octree<S>) -> u64 {
 /// and no data, as OctoMap does. A map whose root is a single leaf (every
 /// voxel of the addressable space known and equal) is written as a root with
 /// eight equal leaf children, which OctoMap reads back to the same voxels.
-pub fn write_bt<S: AsRef<[Node]>, E, W: FnMut(&[u8]) -> Result<(), E>>(tree: &Octree<S>, mut out: W) -> Result<(), E> {
+pub fn write_bt<S: AsRef<[Node]>, E, W: FnMut(&[u8]) -> Result<(), E>>(
+    tree: &Octree<S>,
+    mut out: W,
+) -> Result<(), E> {
     let n = tree.nodes();
     let size = bt_node_count(tree);
     out(BT_MAGIC.as_bytes())?;
@@ -359,7 +370,10 @@ pub fn write_bt<S: AsRef<[Node]>, E, W: FnMut(&[u8]) -> Result<(), E>>(tree: &Oc
 /// `id`, `size`, `res`, `#` comments to end of line, unknown keywords
 /// skipped to end of line, `data` ends the header at the next newline).
 pub fn read_bt_header(bytes: &[u8]) -> Result<BtHeader, BtError> {
-    let first_end = bytes.iter().position(|&c| c == b'\n').ok_or(BtError::NotBt)?;
+    let first_end = bytes
+        .iter()
+        .position(|&c| c == b'\n')
+        .ok_or(BtError::NotBt)?;
     if !bytes[..first_end].starts_with(BT_MAGIC.as_bytes()) {
         return Err(BtError::NotBt);
     }
@@ -367,7 +381,8 @@ pub fn read_bt_header(bytes: &[u8]) -> Result<BtHeader, BtError> {
     let mut id: Option<&[u8]> = None;
     let mut size: u64 = 0;
     let mut res: f64 = 0.0;
-    let is_ws = |c: u8| c == b' ' || c == b'\t' || c == b'\n' || c == b'\r' || c == 0x0B || c == 0x0C;
+    let is_ws =
+        |c: u8| c == b' ' || c == b'\t' || c == b'\n' || c == b'\r' || c == 0x0B || c == 0x0C;
     let token = |i: &mut usize| -> Option<&[u8]> {
         while *i < bytes.len() && is_ws(bytes[*i]) {
             *i += 1;
@@ -433,9 +448,13 @@ pub fn read_bt_header(bytes: &[u8]) -> Result<BtHeader, BtError> {
 /// (the sensor model stays the tree's). Leaves get the clamping bounds as
 /// OctoMap's reader gives them; the structure is kept as stored (call
 /// [`Octree::prune`] to merge). On error the tree is left empty.
-pub fn read_bt<S: AsRef<[Node]> + AsMut<[Node]>>(tree: &mut Octree<S>, bytes: &[u8]) -> Result<BtHeader, BtError> {
+pub fn read_bt<S: AsRef<[Node]> + AsMut<[Node]>>(
+    tree: &mut Octree<S>,
+    bytes: &[u8],
+) -> Result<BtHeader, BtError> {
     let h = read_bt_header(bytes)?;
-    tree.reset(h.resolution).map_err(|_| BtError::BadResolution)?;
+    tree.reset(h.resolution)
+        .map_err(|_| BtError::BadResolution)?;
     if h.size == 0 {
         return Ok(h);
     }
@@ -447,13 +466,14 @@ pub fn read_bt<S: AsRef<[Node]> + AsMut<[Node]>>(tree: &mut Octree<S>, bytes: &[
         let (min, max) = (c.lo.min.to_bits(), c.lo.max.to_bits());
         read_node(&mut c, 0, 0, data, &mut pos, &mut read, min, max)
     };
-    let r = r.and_then(|_| {
-        if read != h.size {
-            Err(BtError::SizeMismatch { header: h.size, read })
-        } else {
-            Ok(h)
-        }
-    });
+    let r = match r {
+        Ok(()) if read != h.size => Err(BtError::SizeMismatch {
+            header: h.size,
+            read,
+        }),
+        Ok(()) => Ok(h),
+        Err(e) => Err(e),
+    };
     if r.is_err() {
         tree.clear();
     }

@@ -48,12 +48,20 @@ impl Agreement {
     /// `agreeing / touched` (1 when neither map knows anything).
     pub fn fraction(&self) -> f64 {
         let t = self.touched();
-        if t == 0 { 1.0 } else { self.agreeing() as f64 / t as f64 }
+        if t == 0 {
+            1.0
+        } else {
+            self.agreeing() as f64 / t as f64
+        }
     }
 
     /// Voxels occupied in A or B.
     pub fn occupied_either(&self) -> u64 {
-        self.both_occupied + self.free_occupied + self.occupied_free + self.occupied_unknown + self.unknown_occupied
+        self.both_occupied
+            + self.free_occupied
+            + self.occupied_free
+            + self.occupied_unknown
+            + self.unknown_occupied
     }
 }
 
@@ -131,7 +139,10 @@ fn rec(a: &Side<'_>, b: &Side<'_>, va: View, vb: View, d: u8, out: &mut Agreemen
 }
 
 /// Compares two maps voxel by voxel; `None` when their resolutions differ.
-pub fn compare<A: AsRef<[Node]>, B: AsRef<[Node]>>(a: &Octree<A>, b: &Octree<B>) -> Option<Agreement> {
+pub fn compare<A: AsRef<[Node]>, B: AsRef<[Node]>>(
+    a: &Octree<A>,
+    b: &Octree<B>,
+) -> Option<Agreement> {
     if a.resolution() != b.resolution() {
         return None;
     }

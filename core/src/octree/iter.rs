@@ -152,7 +152,8 @@ mod tests {
         for x in 0..8u16 {
             for y in 0..8u16 {
                 for z in 0..8u16 {
-                    t.integrate(Key::new(blk.0[0] + x, blk.0[1] + y, blk.0[2] + z), false).unwrap();
+                    t.integrate(Key::new(blk.0[0] + x, blk.0[1] + y, blk.0[2] + z), false)
+                        .unwrap();
                 }
             }
         }
@@ -178,7 +179,9 @@ mod tests {
         assert_eq!(hit.len(), 1);
         assert_eq!((hit[0].depth, hit[0].key), (13, blk));
         // Depth-limited iteration reports coarser nodes with their max value.
-        let coarse: Vec<Leaf> = t.leaves_in_box_to_depth(Key([0; 3]), Key([u16::MAX; 3]), 10).collect();
+        let coarse: Vec<Leaf> = t
+            .leaves_in_box_to_depth(Key([0; 3]), Key([u16::MAX; 3]), 10)
+            .collect();
         assert!(coarse.iter().all(|l| l.depth <= 10));
         let m = t.log_odds_model();
         assert!(coarse.iter().any(|l| l.log_odds == m.hit));

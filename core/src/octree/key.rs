@@ -58,8 +58,9 @@ impl Key {
     #[inline]
     pub fn child_index(self, depth: u8) -> usize {
         let bit = 15u32.saturating_sub(u32::from(depth));
-        (((self.0[0] >> bit) & 1) | (((self.0[1] >> bit) & 1) << 1) | (((self.0[2] >> bit) & 1) << 2))
-            as usize
+        (((self.0[0] >> bit) & 1)
+            | (((self.0[1] >> bit) & 1) << 1)
+            | (((self.0[2] >> bit) & 1) << 2)) as usize
     }
 
     /// The minimum-corner key of child `j` of the depth-`depth` node whose
@@ -92,7 +93,9 @@ pub enum GridError {
 impl core::fmt::Display for GridError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         match self {
-            GridError::BadResolution => f.write_str("octree resolution must be finite and > 1e-9 m"),
+            GridError::BadResolution => {
+                f.write_str("octree resolution must be finite and > 1e-9 m")
+            }
         }
     }
 }
@@ -258,7 +261,11 @@ mod tests {
             for _ in 0..20_000 {
                 let c = (rng.next_f64() * 2.0 - 1.0) * 40.0 * res * 32768.0 / 32.0;
                 let c = c as f32;
-                assert_eq!(g.coord_to_key(f64::from(c)), octomap_key(res, c), "res {res} c {c}");
+                assert_eq!(
+                    g.coord_to_key(f64::from(c)),
+                    octomap_key(res, c),
+                    "res {res} c {c}"
+                );
             }
             // Exact voxel boundaries and the edges of the addressable range.
             for i in -40i32..40 {
@@ -267,7 +274,11 @@ mod tests {
             }
             let edge = (32768.0 * res) as f32;
             for c in [edge, -edge, edge * 0.999_999, -edge * 1.000_001, 0.0, -0.0] {
-                assert_eq!(g.coord_to_key(f64::from(c)), octomap_key(res, c), "edge {c}");
+                assert_eq!(
+                    g.coord_to_key(f64::from(c)),
+                    octomap_key(res, c),
+                    "edge {c}"
+                );
             }
         }
     }
@@ -310,8 +321,14 @@ mod tests {
             assert_eq!(base.child(j, 15).child_index(15), j);
         }
         assert_eq!(Key::new(7, 9, 65535).at_depth(14), Key::new(4, 8, 65532));
-        assert_eq!(Key::new(7, 9, 65535).octomap_at_depth(14), Key::new(6, 10, 65534));
+        assert_eq!(
+            Key::new(7, 9, 65535).octomap_at_depth(14),
+            Key::new(6, 10, 65534)
+        );
         assert_eq!(Key::new(7, 9, 5).at_depth(0), Key::new(0, 0, 0));
-        assert_eq!(Key::new(7, 9, 5).octomap_at_depth(0), Key::new(32768, 32768, 32768));
+        assert_eq!(
+            Key::new(7, 9, 5).octomap_at_depth(0),
+            Key::new(32768, 32768, 32768)
+        );
     }
 }

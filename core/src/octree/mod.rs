@@ -15,12 +15,14 @@ pub mod raycast;
 pub mod scan;
 pub mod tree;
 
-pub use iter::Leaves;
-pub use key::{Grid, GridError, KEY_OFFSET, Key, TREE_DEPTH};
-pub use params::{LogOddsModel, OccupancyParams, ParamError, bernoulli_entropy, logodds, probability};
-pub use tree::{Leaf, Node, NodeInfo, Occupancy, Octree, OctreeConfig, OctreeError, SweepCount};
-pub use raycast::{RaycastIntegrator, ray_keys};
-pub use scan::{IntegrateError, ScanOptions, ScanReport, pixel_point};
 pub use bt::{BtError, BtHeader, read_bt, write_bt};
 pub use compare::{Agreement, compare};
+pub use iter::Leaves;
+pub use key::{Grid, GridError, KEY_OFFSET, Key, TREE_DEPTH};
+pub use params::{
+    LogOddsModel, OccupancyParams, ParamError, bernoulli_entropy, logodds, probability,
+};
 pub use projective::ProjectiveIntegrator;
+pub use raycast::{RaycastIntegrator, ray_keys};
+pub use scan::{IntegrateError, ScanOptions, ScanReport, pixel_point};
+pub use tree::{Leaf, Node, NodeInfo, Occupancy, Octree, OctreeConfig, OctreeError, SweepCount};

@@ -203,14 +203,23 @@ mod tests {
 
     #[test]
     fn bad_parameters_are_rejected() {
-        let mut p = OccupancyParams::default();
-        p.prob_hit = 1.0;
-        assert_eq!(LogOddsModel::new(&p), Err(ParamError::ProbabilityOutOfRange));
-        let mut p = OccupancyParams::default();
-        p.clamp_min = 0.99;
+        let p = OccupancyParams {
+            prob_hit: 1.0,
+            ..Default::default()
+        };
+        assert_eq!(
+            LogOddsModel::new(&p),
+            Err(ParamError::ProbabilityOutOfRange)
+        );
+        let p = OccupancyParams {
+            clamp_min: 0.99,
+            ..Default::default()
+        };
         assert_eq!(LogOddsModel::new(&p), Err(ParamError::ClampingReversed));
-        let mut p = OccupancyParams::default();
-        p.prob_miss = f64::NAN;
+        let p = OccupancyParams {
+            prob_miss: f64::NAN,
+            ..Default::default()
+        };
         assert!(LogOddsModel::new(&p).is_err());
     }
 

@@ -53,7 +53,8 @@
 
 use super::key::{Grid, KEY_OFFSET, Key, TREE_DEPTH, cells_per_axis};
 use super::scan::{
-    IntegrateError, ScanOptions, ScanReport, check_frame, no_return_point, pixel_point_with_ray, segment,
+    IntegrateError, ScanOptions, ScanReport, check_frame, no_return_point, pixel_point_with_ray,
+    segment,
 };
 use super::tree::{Node, Octree, Sweep, SweepCount, Verdict};
 use crate::camera::Intrinsics;
@@ -146,7 +147,11 @@ impl<W: AsMut<[u32]>> ProjectiveIntegrator<W> {
     /// An integrator working in `words`.
     pub fn new(mut words: W) -> ProjectiveIntegrator<W> {
         let len = words.as_mut().len();
-        ProjectiveIntegrator { words, len, cam: None }
+        ProjectiveIntegrator {
+            words,
+            len,
+            cam: None,
+        }
     }
 
     /// Gives the scratch back.
@@ -331,11 +336,7 @@ fn lens_excess(cam: &CameraCache) -> f32 {
                         (x1, y0 + (y1 - y0) * t),
                     ] {
                         let (u, v) = to_pixel(k, x, y);
-                        worst = worst
-                            .max(b.0 - u)
-                            .max(u - b.1)
-                            .max(b.2 - v)
-                            .max(v - b.3);
+                        worst = worst.max(b.0 - u).max(u - b.1).max(b.2 - v).max(v - b.3);
                     }
                 }
             }
@@ -359,7 +360,13 @@ struct Setup {
 
 /// Per-pixel free depth, endpoint and segment, exactly as the ray caster
 /// derives them from the same points.
-fn setup_frame(grid: &Grid, frame: &DepthFrame<'_>, opts: &ScanOptions, lay: &Layout, words: &mut [u32]) -> Setup {
+fn setup_frame(
+    grid: &Grid,
+    frame: &DepthFrame<'_>,
+    opts: &ScanOptions,
+    lay: &Layout,
+    words: &mut [u32],
+) -> Setup {
     let n = lay.n;
     let pose = &frame.world_from_camera;
     let origin = pose.translation.vector;
@@ -689,12 +696,16 @@ impl<'a> ProjSweep<'a> {
         if self.w[ZF * n + i] == 0 {
             return false;
         }
-        let inv = [f(self.w, IX * n + i), f(self.w, IY * n + i), f(self.w, IZ * n + i)];
+        let inv = [
+            f(self.w, IX * n + i),
+            f(self.w, IY * n + i),
+            f(self.w, IZ * n + i),
+        ];
         let mut tin = 0.0f32;
         let mut tout = f32::MAX;
-        for a in 0..3 {
-            let t1 = b.lo[a] * inv[a];
-            let t2 = (b.lo[a] + b.size) * inv[a];
+        for (lo, inv) in b.lo.iter().zip(inv) {
+            let t1 = lo * inv;
+            let t2 = (lo + b.size) * inv;
             tin = tin.max(t1.min(t2));
             tout = tout.min(t1.max(t2));
         }
@@ -731,7 +742,12 @@ impl<'a> ProjSweep<'a> {
         if hint & NO_ENDPOINT != 0 || b.zmax < mn {
             // Only a crossing ray is needed: try the pixel nearest the centre.
             let (cu, cv) = (libm::roundf(b.cu) as i32, libm::roundf(b.cv) as i32);
-            if cu >= b.u0 && cu <= b.u1 && cv >= b.v0 && cv <= b.v1 && self.crosses(cv as usize * w + cu as usize, &b) {
+            if cu >= b.u0
+                && cu <= b.u1
+                && cv >= b.v0
+                && cv <= b.v1
+                && self.crosses(cv as usize * w + cu as usize, &b)
+            {
                 return Verdict::Miss;
             }
             for v in b.v0..=b.v1 {
@@ -806,7 +822,11 @@ mod tests {
     fn plane_seen_head_on_is_free_in_front_and_occupied_on_the_plane() {
         // An ideal 64x48 camera at z = 1 looking straight down at the plane z = 0.
         let k = Intrinsics::ideal(64, 48, 60.0);
-        let pose = look_at(Vec3::new(0.00131, 0.00217, 1.00037), Vec3::new(0.00131, 0.00217, 0.0), Vec3::y());
+        let pose = look_at(
+            Vec3::new(0.00131, 0.00217, 1.00037),
+            Vec3::new(0.00131, 0.00217, 0.0),
+            Vec3::y(),
+        );
         let depth = vec![metres_to_units(1.0); k.pixel_count()];
         let img = DepthImage::new(64, 48, &depth).unwrap();
         let frame = DepthFrame::new(img, k, pose).unwrap();
@@ -814,22 +834,36 @@ mod tests {
         let (mut a, mut b) = trees(res);
         let mut words = vec![0u32; ProjectiveIntegrator::<&mut [u32]>::scratch_words(&k)];
         let mut pi = ProjectiveIntegrator::new(&mut words[..]);
-        pi.integrate(&mut a, &frame, &ScanOptions::default()).unwrap();
+        pi.integrate(&mut a, &frame, &ScanOptions::default())
+            .unwrap();
         let mut rw = vec![0u64; 1 << 20];
         let mut rc = RaycastIntegrator::new(&mut rw[..]);
-        rc.integrate_frame(&mut b, &frame, &ScanOptions::default()).unwrap();
+        rc.integrate_frame(&mut b, &frame, &ScanOptions::default())
+            .unwrap();
         for t in [&a, &b] {
             // On the optical axis: free from the camera down to the plane's voxel.
             for i in 1..49 {
                 let p = Vec3::new(0.001, 0.001, 1.0 - 0.02 * i as f32);
                 assert_eq!(t.occupancy_at(&p), Occupancy::Free, "z {}", p.z);
             }
-            assert_eq!(t.occupancy_at(&Vec3::new(0.001, 0.001, 0.001)), Occupancy::Occupied);
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.001, 0.001, 0.001)),
+                Occupancy::Occupied
+            );
             // Behind the plane: unknown. Outside the field of view: unknown.
-            assert_eq!(t.occupancy_at(&Vec3::new(0.001, 0.001, -0.03)), Occupancy::Unknown);
-            assert_eq!(t.occupancy_at(&Vec3::new(0.9, 0.0, 0.5)), Occupancy::Unknown);
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.001, 0.001, -0.03)),
+                Occupancy::Unknown
+            );
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.9, 0.0, 0.5)),
+                Occupancy::Unknown
+            );
             // The plane is occupied across the view: 64 / 60 = 1.07 m wide at 1 m.
-            assert_eq!(t.occupancy_at(&Vec3::new(0.4, 0.3, 0.001)), Occupancy::Occupied);
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.4, 0.3, 0.001)),
+                Occupancy::Occupied
+            );
         }
         let (ok, all) = agree(&a, &b);
         assert!(ok as f64 >= 0.999 * all as f64, "{ok} of {all}");
@@ -839,7 +873,11 @@ mod tests {
     fn a_box_hides_the_table_behind_it() {
         // Camera at 1 m looking down at a 0.2 m cube (top at z = 0.2) on z = 0.
         let k = Intrinsics::ideal(80, 60, 70.0);
-        let pose = look_at(Vec3::new(0.00131, 0.00217, 1.00037), Vec3::new(0.00131, 0.00217, 0.0), Vec3::y());
+        let pose = look_at(
+            Vec3::new(0.00131, 0.00217, 1.00037),
+            Vec3::new(0.00131, 0.00217, 0.0),
+            Vec3::y(),
+        );
         let mut depth = vec![0u16; k.pixel_count()];
         for v in 0..60 {
             for u in 0..80 {
@@ -864,13 +902,28 @@ mod tests {
             .unwrap();
         for t in [&a, &b] {
             // Above the cube: free. Its top: occupied. Inside and under it: unknown.
-            assert_eq!(t.occupancy_at(&Vec3::new(0.005, 0.005, 0.5)), Occupancy::Free);
-            assert_eq!(t.occupancy_at(&Vec3::new(0.005, 0.005, 0.2005)), Occupancy::Occupied);
-            assert_eq!(t.occupancy_at(&Vec3::new(0.005, 0.005, 0.1)), Occupancy::Unknown);
-            assert_eq!(t.occupancy_at(&Vec3::new(0.005, 0.005, 0.005)), Occupancy::Unknown);
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.005, 0.005, 0.5)),
+                Occupancy::Free
+            );
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.005, 0.005, 0.2005)),
+                Occupancy::Occupied
+            );
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.005, 0.005, 0.1)),
+                Occupancy::Unknown
+            );
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.005, 0.005, 0.005)),
+                Occupancy::Unknown
+            );
             // Beside the cube: free down to the table, which is occupied.
             assert_eq!(t.occupancy_at(&Vec3::new(0.3, 0.005, 0.1)), Occupancy::Free);
-            assert_eq!(t.occupancy_at(&Vec3::new(0.3, 0.005, 0.005)), Occupancy::Occupied);
+            assert_eq!(
+                t.occupancy_at(&Vec3::new(0.3, 0.005, 0.005)),
+                Occupancy::Occupied
+            );
         }
         let (ok, all) = agree(&a, &b);
         assert!(ok as f64 >= 0.999 * all as f64, "{ok} of {all}");
@@ -887,7 +940,7 @@ mod tests {
             world_from_camera: Pose::identity(),
         };
         let (mut a, _) = trees(0.01);
-        let mut words = vec![0u32; 4];
+        let mut words = [0u32; 4];
         let mut pi = ProjectiveIntegrator::new(&mut words[..]);
         assert!(matches!(
             pi.integrate(&mut a, &frame, &ScanOptions::default()),
@@ -896,7 +949,9 @@ mod tests {
         let mut words = vec![0u32; ProjectiveIntegrator::<&mut [u32]>::scratch_words(&k)];
         let mut pi = ProjectiveIntegrator::new(&mut words[..]);
         // No returns: nothing happens.
-        let r = pi.integrate(&mut a, &frame, &ScanOptions::default()).unwrap();
+        let r = pi
+            .integrate(&mut a, &frame, &ScanOptions::default())
+            .unwrap();
         assert_eq!((r.free_voxels, r.occupied_voxels), (0, 0));
         assert!(a.is_empty());
         // No returns as free rays up to 0.5 m: free space, nothing occupied.
@@ -906,8 +961,14 @@ mod tests {
         };
         let r = pi.integrate(&mut a, &frame, &opts).unwrap();
         assert!(r.free_voxels > 0 && r.occupied_voxels == 0);
-        assert_eq!(a.occupancy_at(&Vec3::new(0.001, 0.001, 0.3)), Occupancy::Free);
-        assert_eq!(a.occupancy_at(&Vec3::new(0.001, 0.001, 0.6)), Occupancy::Unknown);
+        assert_eq!(
+            a.occupancy_at(&Vec3::new(0.001, 0.001, 0.3)),
+            Occupancy::Free
+        );
+        assert_eq!(
+            a.occupancy_at(&Vec3::new(0.001, 0.001, 0.6)),
+            Occupancy::Unknown
+        );
         // A camera whose size differs from the image's.
         let bad = DepthFrame {
             image: img,
@@ -920,6 +981,9 @@ mod tests {
         ));
         let mut nan = frame;
         nan.world_from_camera.translation.vector.x = f32::NAN;
-        assert_eq!(pi.integrate(&mut a, &nan, &ScanOptions::default()), Err(IntegrateError::BadPose));
+        assert_eq!(
+            pi.integrate(&mut a, &nan, &ScanOptions::default()),
+            Err(IntegrateError::BadPose)
+        );
     }
 }

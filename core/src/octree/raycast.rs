@@ -146,7 +146,12 @@ impl Layout {
     #[inline(always)]
     fn index(&self, x: u32, y: u32, z: u32) -> (usize, u32) {
         let w = ((z >> 2) * self.b[1] + (y >> 2)) * self.b[0] + (x >> 2);
-        let bit = (x & 1) | ((y & 1) << 1) | ((z & 1) << 2) | ((x & 2) << 2) | ((y & 2) << 3) | ((z & 2) << 4);
+        let bit = (x & 1)
+            | ((y & 1) << 1)
+            | ((z & 1) << 2)
+            | ((x & 2) << 2)
+            | ((y & 2) << 3)
+            | ((z & 2) << 4);
         (w as usize, bit)
     }
 
@@ -279,10 +284,7 @@ impl<W: AsMut<[u64]>> RaycastIntegrator<W> {
     ) -> Result<ScanReport, IntegrateError> {
         check_frame(frame, opts)?;
         let origin = frame.world_from_camera.translation.vector;
-        let src = FramePoints {
-            frame,
-            opts: *opts,
-        };
+        let src = FramePoints { frame, opts: *opts };
         self.run(tree, &origin, &src, opts.max_range)
     }
 
@@ -384,11 +386,7 @@ impl<W: AsMut<[u64]>> RaycastIntegrator<W> {
                     });
                 }
             });
-            let mut sw = BitmapSweep {
-                lay,
-                free,
-                occ,
-            };
+            let mut sw = BitmapSweep { lay, free, occ };
             let mut count = SweepCount::default();
             let r = tree.sweep(&mut sw, &mut count);
             report = report.with(count);
@@ -446,11 +444,19 @@ mod tests {
         (free, occ)
     }
 
-    fn check_against_sets(res: f64, origin: Vec3, pts: &[Vec3], max_range: Option<f64>, scratch_words: usize) -> u32 {
+    fn check_against_sets(
+        res: f64,
+        origin: Vec3,
+        pts: &[Vec3],
+        max_range: Option<f64>,
+        scratch_words: usize,
+    ) -> u32 {
         let mut t = Octree::new(vec![Node::EMPTY; 2_000_000], OctreeConfig::new(res)).unwrap();
         let mut words = vec![0u64; scratch_words];
         let mut rc = RaycastIntegrator::new(&mut words);
-        let rep = rc.insert_point_cloud(&mut t, &origin, pts, max_range).unwrap();
+        let rep = rc
+            .insert_point_cloud(&mut t, &origin, pts, max_range)
+            .unwrap();
         let passes = rc.last_passes();
         let (free, occ) = octomap_sets(t.grid(), &origin, pts, max_range);
         assert_eq!(rep.free_voxels, free.len() as u64);
@@ -462,7 +468,11 @@ mod tests {
             assert_eq!(t.occupancy(*k), Occupancy::Occupied, "{k:?}");
         }
         let total: u64 = t.leaves().map(|l| l.voxel_count()).sum();
-        assert_eq!(total, (free.len() + occ.len()) as u64, "no other voxel touched");
+        assert_eq!(
+            total,
+            (free.len() + occ.len()) as u64,
+            "no other voxel touched"
+        );
         passes
     }
 
@@ -470,18 +480,43 @@ mod tests {
     fn ray_keys_walk_an_axis_aligned_ray() {
         let g = Grid::new(0.1).unwrap();
         let mut keys = Vec::new();
-        assert!(ray_keys(&g, &Vec3::new(0.05, 0.05, 0.05), &Vec3::new(0.55, 0.05, 0.05), |k| keys.push(k)));
+        assert!(ray_keys(
+            &g,
+            &Vec3::new(0.05, 0.05, 0.05),
+            &Vec3::new(0.55, 0.05, 0.05),
+            |k| keys.push(k)
+        ));
         let xs: Vec<u16> = keys.iter().map(|k| k.0[0]).collect();
         assert_eq!(xs, vec![32768, 32769, 32770, 32771, 32772]);
         assert!(keys.iter().all(|k| k.0[1] == 32768 && k.0[2] == 32768));
         // Same voxel: nothing; out of range: false.
         keys.clear();
-        assert!(ray_keys(&g, &Vec3::new(0.01, 0.0, 0.0), &Vec3::new(0.02, 0.0, 0.0), |k| keys.push(k)));
+        assert!(ray_keys(
+            &g,
+            &Vec3::new(0.01, 0.0, 0.0),
+            &Vec3::new(0.02, 0.0, 0.0),
+            |k| keys.push(k)
+        ));
         assert!(keys.is_empty());
-        assert!(!ray_keys(&g, &Vec3::zeros(), &Vec3::new(1e6, 0.0, 0.0), |k| keys.push(k)));
-        assert!(!ray_keys(&g, &Vec3::zeros(), &Vec3::new(f32::NAN, 0.0, 0.0), |k| keys.push(k)));
+        assert!(!ray_keys(
+            &g,
+            &Vec3::zeros(),
+            &Vec3::new(1e6, 0.0, 0.0),
+            |k| keys.push(k)
+        ));
+        assert!(!ray_keys(
+            &g,
+            &Vec3::zeros(),
+            &Vec3::new(f32::NAN, 0.0, 0.0),
+            |k| keys.push(k)
+        ));
         // A degenerate ray ends.
-        assert!(ray_keys(&g, &Vec3::new(0.0, 0.0, 0.0), &Vec3::new(-1e-30, 0.0, 0.0), |k| keys.push(k)));
+        assert!(ray_keys(
+            &g,
+            &Vec3::new(0.0, 0.0, 0.0),
+            &Vec3::new(-1e-30, 0.0, 0.0),
+            |k| keys.push(k)
+        ));
         assert!(keys.len() <= 9);
     }
 
@@ -490,17 +525,29 @@ mod tests {
         let g = Grid::new(0.01).unwrap();
         let mut rng = crate::rng::Prng::new(5);
         for _ in 0..200 {
-            let o = Vec3::new(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3));
-            let e = Vec3::new(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3));
+            let o = Vec3::new(
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(-0.3, 0.3),
+            );
+            let e = Vec3::new(
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(-0.3, 0.3),
+                rng.uniform(-0.3, 0.3),
+            );
             let mut keys: Vec<Key> = Vec::new();
             ray_keys(&g, &o, &e, |k| keys.push(k));
             let ke = g.point_to_key(&e).unwrap();
             if let Some(last) = keys.last() {
-                let d: i32 = (0..3).map(|i| (i32::from(last.0[i]) - i32::from(ke.0[i])).abs()).sum();
+                let d: i32 = (0..3)
+                    .map(|i| (i32::from(last.0[i]) - i32::from(ke.0[i])).abs())
+                    .sum();
                 assert!(d <= 2, "walk ends next to the endpoint voxel");
             }
             for w in keys.windows(2) {
-                let d: i32 = (0..3).map(|i| (i32::from(w[0].0[i]) - i32::from(w[1].0[i])).abs()).sum();
+                let d: i32 = (0..3)
+                    .map(|i| (i32::from(w[0].0[i]) - i32::from(w[1].0[i])).abs())
+                    .sum();
                 assert_eq!(d, 1);
             }
             assert!(!keys.contains(&ke));
@@ -512,7 +559,13 @@ mod tests {
         let mut rng = crate::rng::Prng::new(9);
         let origin = Vec3::new(0.013, -0.021, 0.4);
         let pts: Vec<Vec3> = (0..400)
-            .map(|_| Vec3::new(rng.uniform(-0.3, 0.3), rng.uniform(-0.3, 0.3), rng.uniform(-0.1, 0.1)))
+            .map(|_| {
+                Vec3::new(
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-0.1, 0.1),
+                )
+            })
             .collect();
         assert_eq!(check_against_sets(0.01, origin, &pts, None, 1 << 20), 1);
         check_against_sets(0.01, origin, &pts, Some(0.45), 1 << 20);
@@ -545,7 +598,9 @@ mod tests {
             Vec3::new(1e9, 0.0, 0.0),
             Vec3::new(0.1, 0.0, 0.0),
         ];
-        let rep = rc.insert_point_cloud(&mut t, &Vec3::zeros(), &pts, None).unwrap();
+        let rep = rc
+            .insert_point_cloud(&mut t, &Vec3::zeros(), &pts, None)
+            .unwrap();
         assert_eq!(rep.occupied_voxels, 1);
         assert_eq!(rep.free_voxels, 10);
         // A NaN origin: no rays, endpoints still occupied (as in OctoMap).

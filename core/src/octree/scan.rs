@@ -81,7 +81,10 @@ impl core::fmt::Display for IntegrateError {
                 integrated.free_voxels, integrated.occupied_voxels
             ),
             IntegrateError::ScratchTooSmall { needed } => {
-                write!(f, "integrator scratch too small (needs at least {needed} words)")
+                write!(
+                    f,
+                    "integrator scratch too small (needs at least {needed} words)"
+                )
             }
             IntegrateError::Depth(e) => write!(f, "{e}"),
             IntegrateError::Camera(e) => write!(f, "{e}"),
@@ -169,14 +172,24 @@ pub fn segment(origin: &Vec3, p: &Vec3, max_range: Option<f64>) -> Segment {
     };
     let m = maxr as f32;
     Segment {
-        end: Vec3::new(origin.x + dir.x * m, origin.y + dir.y * m, origin.z + dir.z * m),
+        end: Vec3::new(
+            origin.x + dir.x * m,
+            origin.y + dir.y * m,
+            origin.z + dir.z * m,
+        ),
         endpoint: false,
     }
 }
 
 /// Checks a frame and the options before integration.
-pub(crate) fn check_frame(frame: &DepthFrame<'_>, opts: &ScanOptions) -> Result<(), IntegrateError> {
-    frame.intrinsics.validate().map_err(IntegrateError::Camera)?;
+pub(crate) fn check_frame(
+    frame: &DepthFrame<'_>,
+    opts: &ScanOptions,
+) -> Result<(), IntegrateError> {
+    frame
+        .intrinsics
+        .validate()
+        .map_err(IntegrateError::Camera)?;
     frame
         .image
         .check_matches(&frame.intrinsics)

@@ -46,7 +46,10 @@ pub struct Node {
 impl Node {
     /// An unused / unknown node. Pools may start with any content: the tree
     /// initialises every block it hands out.
-    pub const EMPTY: Node = Node { a: NONE, b: UNKNOWN };
+    pub const EMPTY: Node = Node {
+        a: NONE,
+        b: UNKNOWN,
+    };
 }
 
 impl Default for Node {
@@ -395,10 +398,7 @@ impl<'p> Ctx<'p> {
                     b: node.b,
                 });
             } else {
-                self.n[b as usize..b as usize + 8].fill(Node {
-                    a: NONE,
-                    b: node.b,
-                });
+                self.n[b as usize..b as usize + 8].fill(Node { a: NONE, b: node.b });
             }
         }
         self.n[s as usize].a = b;
@@ -493,7 +493,11 @@ impl<'p> Ctx<'p> {
 
     /// Top-down sweep from the root driven by `sw`. On pool exhaustion the
     /// sweep stops; every node on the way out is canonicalised.
-    pub(crate) fn sweep<W: Sweep>(&mut self, sw: &mut W, count: &mut SweepCount) -> Result<(), OctreeError> {
+    pub(crate) fn sweep<W: Sweep>(
+        &mut self,
+        sw: &mut W,
+        count: &mut SweepCount,
+    ) -> Result<(), OctreeError> {
         self.sweep_node(0, 0, Key([0, 0, 0]), 0, sw, count)
     }
 
@@ -834,7 +838,12 @@ impl<S: AsRef<[Node]>> Octree<S> {
 
     /// As [`Octree::leaves_in_box`], treating nodes at `max_depth` as leaves
     /// (their log-odds is then the maximum of their children).
-    pub fn leaves_in_box_to_depth(&self, min: Key, max: Key, max_depth: u8) -> super::iter::Leaves<'_> {
+    pub fn leaves_in_box_to_depth(
+        &self,
+        min: Key,
+        max: Key,
+        max_depth: u8,
+    ) -> super::iter::Leaves<'_> {
         super::iter::Leaves::new(self.nodes(), min, max, max_depth)
     }
 
@@ -949,7 +958,11 @@ impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
         c.prune_rec(0, 0);
     }
 
-    pub(crate) fn sweep<W: Sweep>(&mut self, sw: &mut W, count: &mut SweepCount) -> Result<(), OctreeError> {
+    pub(crate) fn sweep<W: Sweep>(
+        &mut self,
+        sw: &mut W,
+        count: &mut SweepCount,
+    ) -> Result<(), OctreeError> {
         self.ctx().sweep(sw, count)
     }
 }
@@ -1056,6 +1069,7 @@ mod tests {
     /// that every query agrees, before and after `prune()` and with the pruned
     /// structure canonical (no prunable node left).
     #[test]
+    #[allow(clippy::needless_range_loop)]
     fn pruning_leaves_every_query_unchanged() {
         let mut rng = Prng::new(11);
         let mut t = tree(200_000, 0.01);
@@ -1064,10 +1078,18 @@ mod tests {
         let base = Key::new(32760, 32760, 32760);
         let mut dense = [[[None::<f32>; N]; N]; N];
         for _ in 0..60_000 {
-            let (x, y, z) = (rng.below(N as u32) as usize, rng.below(N as u32) as usize, rng.below(N as u32) as usize);
+            let (x, y, z) = (
+                rng.below(N as u32) as usize,
+                rng.below(N as u32) as usize,
+                rng.below(N as u32) as usize,
+            );
             // Mostly misses so that whole blocks become free and prune.
             let hit = rng.below(20) == 0;
-            let k = Key::new(base.0[0] + x as u16, base.0[1] + y as u16, base.0[2] + z as u16);
+            let k = Key::new(
+                base.0[0] + x as u16,
+                base.0[1] + y as u16,
+                base.0[2] + z as u16,
+            );
             let d = if hit { m.hit } else { m.miss };
             t.update(k, d).unwrap();
             dense[x][y][z] = Some(m.update(dense[x][y][z], d));
@@ -1076,7 +1098,11 @@ mod tests {
             for x in 0..N {
                 for y in 0..N {
                     for z in 0..N {
-                        let k = Key::new(base.0[0] + x as u16, base.0[1] + y as u16, base.0[2] + z as u16);
+                        let k = Key::new(
+                            base.0[0] + x as u16,
+                            base.0[1] + y as u16,
+                            base.0[2] + z as u16,
+                        );
                         assert_eq!(t.log_odds(k), dense[x][y][z]);
                     }
                 }
@@ -1089,7 +1115,12 @@ mod tests {
         check(&t);
         // Leaves tile exactly the known voxels.
         let total: u64 = t.leaves().map(|l| l.voxel_count()).sum();
-        let known = dense.iter().flatten().flatten().filter(|v| v.is_some()).count() as u64;
+        let known = dense
+            .iter()
+            .flatten()
+            .flatten()
+            .filter(|v| v.is_some())
+            .count() as u64;
         assert_eq!(total, known);
         // Some pruning happened (all-miss blocks at the min clamp merge).
         assert!(t.leaves().any(|l| l.depth < 16));
@@ -1129,7 +1160,10 @@ mod tests {
     fn partial_path_failure_releases_blocks() {
         // Room for the root block chain only partially.
         let mut t = tree(60, 0.01);
-        assert_eq!(t.integrate(Key::new(1, 2, 3), true), Err(OctreeError::OutOfNodes));
+        assert_eq!(
+            t.integrate(Key::new(1, 2, 3), true),
+            Err(OctreeError::OutOfNodes)
+        );
         assert!(t.is_empty());
         assert_eq!(t.bytes_used(), 8);
         assert_eq!(t.blocks_used(), (0, 0));

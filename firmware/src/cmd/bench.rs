@@ -68,7 +68,12 @@ struct Timing {
     occupied: u64,
 }
 
-fn time_integrator(m: &mut Mapper, frame: &DepthFrame<'_>, kind: IntegratorKind, runs: usize) -> Result<Timing> {
+fn time_integrator(
+    m: &mut Mapper,
+    frame: &DepthFrame<'_>,
+    kind: IntegratorKind,
+    runs: usize,
+) -> Result<Timing> {
     let opts = ScanOptions::default();
     let mut times = Vec::new();
     let mut last = None;
@@ -81,7 +86,11 @@ fn time_integrator(m: &mut Mapper, frame: &DepthFrame<'_>, kind: IntegratorKind,
         last = Some(r);
     }
     let first_ms = times[0];
-    let mut rest: Vec<f64> = if times.len() > 1 { times[1..].to_vec() } else { times.clone() };
+    let mut rest: Vec<f64> = if times.len() > 1 {
+        times[1..].to_vec()
+    } else {
+        times.clone()
+    };
     rest.sort_by(|x, y| x.total_cmp(y));
     let r = last.ok_or_else(|| anyhow!("no run"))?;
     Ok(Timing {
@@ -161,7 +170,9 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
         k.pixel_count(),
         a.resolution * 1e3
     );
-    println!("  node size {node_size} bytes; gazegrasp-core has no allocator: no heap use per scan");
+    println!(
+        "  node size {node_size} bytes; gazegrasp-core has no allocator: no heap use per scan"
+    );
     let line = |name: &str, x: &Timing| {
         println!(
             "  {name:<11} median {:>8.1} ms (best {:>8.1}, first {:>8.1})  {:>6.1}x OctoMap  \

@@ -9,8 +9,8 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use gazegrasp_core::depth::DepthFrame;
 use gazegrasp_core::octree::{
-    IntegrateError, Node, Octree, OctreeConfig, ProjectiveIntegrator, RaycastIntegrator, ScanOptions,
-    ScanReport, write_bt,
+    IntegrateError, Node, Octree, OctreeConfig, ProjectiveIntegrator, RaycastIntegrator,
+    ScanOptions, ScanReport, write_bt,
 };
 
 use super::scan::ScanDir;
@@ -69,8 +69,11 @@ impl Mapper {
     /// ray-caster scratch.
     pub fn new(resolution: f64, pool_mib: usize, scratch_mib: usize) -> Result<Mapper> {
         let nodes = (pool_mib << 20) / 8;
-        let tree = Octree::new(vec![Node::EMPTY; nodes.max(16)], OctreeConfig::new(resolution))
-            .map_err(|e| anyhow!("cannot make the octree: {e}"))?;
+        let tree = Octree::new(
+            vec![Node::EMPTY; nodes.max(16)],
+            OctreeConfig::new(resolution),
+        )
+        .map_err(|e| anyhow!("cannot make the octree: {e}"))?;
         Ok(Mapper {
             tree,
             raycast: RaycastIntegrator::new(vec![0u64; ((scratch_mib << 20) / 8).max(16)]),
@@ -174,10 +177,12 @@ pub fn run(a: &MapArgs) -> Result<()> {
     .map_err(|_| anyhow!("cannot encode the map"))?;
     if let Some(parent) = a.out.parent() {
         if !parent.as_os_str().is_empty() {
-            fs::create_dir_all(parent).with_context(|| format!("cannot create {}", parent.display()))?;
+            fs::create_dir_all(parent)
+                .with_context(|| format!("cannot create {}", parent.display()))?;
         }
     }
-    let mut f = fs::File::create(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
+    let mut f =
+        fs::File::create(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     f.write_all(&bt)
         .with_context(|| format!("cannot write {}", a.out.display()))?;
     let summary = serde_json::json!({

@@ -14,7 +14,7 @@
 //!   file and `gazegrasp map` see the same measurements bit for bit.
 
 use std::fs;
-use std::io::{BufWriter, Read, Write};
+use std::io::{BufWriter, Write};
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, anyhow, bail, ensure};
@@ -134,7 +134,8 @@ impl CameraJson {
                 p2: d.p2,
             },
         };
-        k.validate().map_err(|e| anyhow!("bad camera intrinsics: {e}"))?;
+        k.validate()
+            .map_err(|e| anyhow!("bad camera intrinsics: {e}"))?;
         Ok(k)
     }
 
@@ -142,15 +143,28 @@ impl CameraJson {
     /// orthonormal to 1e-4, bottom row 0 0 0 1).
     pub fn pose(&self) -> Result<Pose> {
         let m = &self.world_from_camera;
-        ensure!(m.len() == 16, "world_from_camera must hold 16 numbers, not {}", m.len());
-        ensure!(m.iter().all(|v| v.is_finite()), "world_from_camera holds a non-finite number");
         ensure!(
-            m[12].abs() < 1e-6 && m[13].abs() < 1e-6 && m[14].abs() < 1e-6 && (m[15] - 1.0).abs() < 1e-6,
+            m.len() == 16,
+            "world_from_camera must hold 16 numbers, not {}",
+            m.len()
+        );
+        ensure!(
+            m.iter().all(|v| v.is_finite()),
+            "world_from_camera holds a non-finite number"
+        );
+        ensure!(
+            m[12].abs() < 1e-6
+                && m[13].abs() < 1e-6
+                && m[14].abs() < 1e-6
+                && (m[15] - 1.0).abs() < 1e-6,
             "world_from_camera's bottom row must be 0 0 0 1"
         );
         let r = Mat3::new(m[0], m[1], m[2], m[4], m[5], m[6], m[8], m[9], m[10]);
         let err = (r.transpose() * r - Mat3::identity()).abs().max();
-        ensure!(err < 1e-4 && r.determinant() > 0.0, "world_from_camera's rotation is not a rotation");
+        ensure!(
+            err < 1e-4 && r.determinant() > 0.0,
+            "world_from_camera's rotation is not a rotation"
+        );
         let q = Rot3::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(r));
         Ok(Pose::from_parts(Vec3::new(m[3], m[7], m[11]).into(), q))
     }
@@ -158,8 +172,6 @@ impl CameraJson {
 
 /// A scan read from a directory.
 pub struct ScanDir {
-    /// Camera and pose as stored.
-    pub camera: CameraJson,
     /// Intrinsics.
     pub intrinsics: Intrinsics,
     /// `world_from_camera`.
@@ -171,15 +183,22 @@ pub struct ScanDir {
 impl ScanDir {
     /// Reads camera.json and depth.png from `dir`.
     pub fn load(dir: &Path) -> Result<ScanDir> {
-        ensure!(dir.is_dir(), "scan directory {} does not exist", dir.display());
+        ensure!(
+            dir.is_dir(),
+            "scan directory {} does not exist",
+            dir.display()
+        );
         let cam_path = dir.join("camera.json");
-        let text = fs::read_to_string(&cam_path).with_context(|| format!("cannot read {}", cam_path.display()))?;
-        let camera: CameraJson =
-            serde_json::from_str(&text).with_context(|| format!("malformed {}", cam_path.display()))?;
+        let text = fs::read_to_string(&cam_path)
+            .with_context(|| format!("cannot read {}", cam_path.display()))?;
+        let camera: CameraJson = serde_json::from_str(&text)
+            .with_context(|| format!("malformed {}", cam_path.display()))?;
         let intrinsics = camera
             .intrinsics()
             .with_context(|| format!("in {}", cam_path.display()))?;
-        let pose = camera.pose().with_context(|| format!("in {}", cam_path.display()))?;
+        let pose = camera
+            .pose()
+            .with_context(|| format!("in {}", cam_path.display()))?;
         if (camera.depth_unit_m - f64::from(DEPTH_UNIT_M)).abs() > 1e-12 {
             bail!(
                 "{}: depth_unit_m is {}, only {} (100 µm) is supported",
@@ -198,7 +217,6 @@ impl ScanDir {
             intrinsics.height
         );
         Ok(ScanDir {
-            camera,
             intrinsics,
             pose,
             depth,
@@ -245,7 +263,11 @@ pub fn read_depth_png(path: &Path) -> Result<(u32, u32, Vec<u16>)> {
         info.bit_depth
     );
     let n = (info.width as usize) * (info.height as usize);
-    ensure!(info.buffer_size() >= 2 * n, "{}: truncated image data", path.display());
+    ensure!(
+        info.buffer_size() >= 2 * n,
+        "{}: truncated image data",
+        path.display()
+    );
     let depth = buf[..2 * n]
         .chunks_exact(2)
         .map(|b| u16::from_be_bytes([b[0], b[1]]))
@@ -276,52 +298,15 @@ pub fn write_ply(path: &Path, origin: &Vec3, pts: &[Vec3]) -> Result<()> {
     Ok(())
 }
 
-/// Reads a PLY written by [`write_ply`]: (sensor origin, points).
-pub fn read_ply(path: &Path) -> Result<(Vec3, Vec<Vec3>)> {
-    let mut bytes = Vec::new();
-    fs::File::open(path)
-        .with_context(|| format!("cannot open {}", path.display()))?
-        .read_to_end(&mut bytes)?;
-    let end = b"end_header\n";
-    let pos = bytes
-        .windows(end.len())
-        .position(|w| w == end)
-        .ok_or_else(|| anyhow!("{}: no PLY header end", path.display()))?;
-    let header = std::str::from_utf8(&bytes[..pos]).with_context(|| format!("{}: bad header", path.display()))?;
-    ensure!(header.starts_with("ply\n"), "{} is not a PLY file", path.display());
-    ensure!(
-        header.contains("format binary_little_endian 1.0"),
-        "{}: only binary little-endian PLY is supported",
-        path.display()
-    );
-    let mut origin = None;
-    let mut count = None;
-    for line in header.lines() {
-        let t: Vec<&str> = line.split_whitespace().collect();
-        match t.as_slice() {
-            ["comment", "sensor_origin", x, y, z] => {
-                origin = Some(Vec3::new(x.parse()?, y.parse()?, z.parse()?));
-            }
-            ["element", "vertex", n] => count = Some(n.parse::<usize>()?),
-            _ => {}
-        }
-    }
-    let origin = origin.ok_or_else(|| anyhow!("{}: no sensor_origin comment", path.display()))?;
-    let count = count.ok_or_else(|| anyhow!("{}: no vertex element", path.display()))?;
-    let data = &bytes[pos + end.len()..];
-    ensure!(data.len() == 12 * count, "{}: expected {} points of 12 bytes", path.display(), count);
-    let f = |b: &[u8]| f32::from_le_bytes([b[0], b[1], b[2], b[3]]);
-    let pts = data
-        .chunks_exact(12)
-        .map(|c| Vec3::new(f(&c[0..4]), f(&c[4..8]), f(&c[8..12])))
-        .collect();
-    Ok((origin, pts))
-}
-
 /// Renders `scene` and writes the scan directory.
 pub fn run(a: &ScanArgs) -> Result<()> {
-    let scene = AnalyticScene::by_name(&a.scene)
-        .ok_or_else(|| anyhow!("unknown scene {:?}; built-in scenes: {}", a.scene, SCENES.join(", ")))?;
+    let scene = AnalyticScene::by_name(&a.scene).ok_or_else(|| {
+        anyhow!(
+            "unknown scene {:?}; built-in scenes: {}",
+            a.scene,
+            SCENES.join(", ")
+        )
+    })?;
     let (k, pose) = AnalyticScene::box_on_table_view();
     let mut depth = vec![0u16; k.pixel_count()];
     scene.render(&k, &pose, &mut depth);
@@ -334,11 +319,20 @@ pub fn run(a: &ScanArgs) -> Result<()> {
     let cam_back: CameraJson = serde_json::from_str(&text)?;
     let pose_back = cam_back.pose()?;
     fs::write(a.out.join("camera.json"), text + "\n")?;
-    write_depth_png(&a.out.join("depth.png"), u32::from(k.width), u32::from(k.height), &depth)?;
+    write_depth_png(
+        &a.out.join("depth.png"),
+        u32::from(k.width),
+        u32::from(k.height),
+        &depth,
+    )?;
     let img = DepthImage::new(k.width, k.height, &depth).map_err(|e| anyhow!("{e}"))?;
     let frame = DepthFrame::new(img, k, pose_back).map_err(|e| anyhow!("{e}"))?;
     let pts = frame_points(&frame);
-    write_ply(&a.out.join("points.ply"), &pose_back.translation.vector, &pts)?;
+    write_ply(
+        &a.out.join("points.ply"),
+        &pose_back.translation.vector,
+        &pts,
+    )?;
     println!(
         "scan: {} {}x{}, {} points -> {}",
         a.scene,
