@@ -7,4 +7,9 @@
 //! trial's seed.
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+
 pub mod analytic;
+pub mod camera;
+pub mod mesh;
+pub mod objects;
+pub mod scene;
