@@ -22,6 +22,7 @@
 //! - [`views`]: the candidate view set Ξ (34 poses on two hemispheres), `head(Ξ)`.
 //! - [`hand`]: the DLR/HIT II hand model, its collision boxes, pads (F_τ) and
 //!   the reach-to-grasp trajectory τ.
+//! - [`perception`]: depth frame → segmented(γ) → Γ ⊎ segmented(γ) → features.
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -39,6 +40,7 @@ pub mod hand;
 pub mod math;
 pub mod nbv;
 pub mod octree;
+pub mod perception;
 pub mod rng;
 pub mod surface;
 pub mod views;

@@ -20,8 +20,28 @@ enum Command {
     Scan(cmd::scan::ScanArgs),
     /// Integrate scan directories into an occupancy octree and write it as OctoMap .bt.
     Map(cmd::map::MapArgs),
-    /// Benchmarks (`bench map`: the occupancy-map integrators against OctoMap's figures).
-    Bench(cmd::bench::BenchArgs),
+    /// List the built-in scenes (the paper's 14 objects) with their sizes.
+    Scenes(cmd::scenes::ScenesArgs),
+    /// Benchmarks of the core's stages.
+    Bench {
+        #[command(subcommand)]
+        what: BenchWhat,
+    },
+}
+
+#[derive(Subcommand, Debug)]
+enum BenchWhat {
+    /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
+    Map(cmd::bench::BenchMapArgs),
+    /// Back-projection, segmentation, merge and features for one 640×480 frame.
+    Perception {
+        /// Repetitions (the median is reported).
+        #[arg(long, default_value_t = 20)]
+        runs: usize,
+        /// Print JSON instead of a table.
+        #[arg(long)]
+        json: bool,
+    },
 }
 
 fn main() -> std::process::ExitCode {
@@ -35,7 +55,11 @@ fn main() -> std::process::ExitCode {
         Some(c) => match c {
             Command::Scan(a) => cmd::scan::run(&a),
             Command::Map(a) => cmd::map::run(&a),
-            Command::Bench(a) => cmd::bench::run(&a),
+            Command::Scenes(a) => cmd::scenes::run(&a),
+            Command::Bench { what } => match what {
+                BenchWhat::Map(a) => cmd::bench::run_map(&a),
+                BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
+            },
         },
     };
     match result {

@@ -1,6 +1,6 @@
-//! `gazegrasp bench`: benchmarks that report figures (never run by tests).
+//! `gazegrasp bench map`: a benchmark that reports figures (never run by tests).
 //!
-//! `bench map` renders the `box-on-table` scan in memory and times the
+//! It renders the `box-on-table` scan in memory and times the
 //! integration call alone (no PNG decoding) of both octree integrators at
 //! 2.5 mm on one thread, then compares the maps voxel by voxel and sets the
 //! figures against OctoMap 1.9.7's published ones for the same kind of scan
@@ -12,21 +12,6 @@ use gazegrasp_core::octree::{ScanOptions, compare};
 use gazegrasp_sim::analytic::AnalyticScene;
 
 use super::map::{IntegratorKind, Mapper};
-
-/// Arguments of `gazegrasp bench`.
-#[derive(clap::Args, Debug)]
-pub struct BenchArgs {
-    /// What to benchmark.
-    #[command(subcommand)]
-    pub what: BenchWhat,
-}
-
-/// Benchmarks.
-#[derive(clap::Subcommand, Debug)]
-pub enum BenchWhat {
-    /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
-    Map(BenchMapArgs),
-}
 
 /// Arguments of `gazegrasp bench map`.
 #[derive(clap::Args, Debug)]
@@ -51,11 +36,9 @@ pub struct BenchMapArgs {
     pub json: bool,
 }
 
-/// Runs a benchmark.
-pub fn run(a: &BenchArgs) -> Result<()> {
-    match &a.what {
-        BenchWhat::Map(m) => bench_map(m),
-    }
+/// Runs `gazegrasp bench map`.
+pub fn run_map(a: &BenchMapArgs) -> Result<()> {
+    bench_map(a)
 }
 
 struct Timing {

@@ -1,4 +1,6 @@
 //! One module per subcommand.
 pub mod bench;
+pub mod bench_perception;
 pub mod map;
 pub mod scan;
+pub mod scenes;
