@@ -16,6 +16,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Record a grasp demonstration on its training object (.ggd file).
+    Demo(cmd::demo::DemoArgs),
     /// Render a built-in scene into a scan directory (depth.png, camera.json, points.ply).
     Scan(cmd::scan::ScanArgs),
     /// Integrate scan directories into an occupancy octree and write it as OctoMap .bt.
@@ -53,6 +55,7 @@ fn main() -> std::process::ExitCode {
             Ok(())
         }
         Some(c) => match c {
+            Command::Demo(a) => cmd::demo::run(&a),
             Command::Scan(a) => cmd::scan::run(&a),
             Command::Map(a) => cmd::map::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
