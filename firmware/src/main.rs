@@ -18,6 +18,8 @@ struct Cli {
 enum Command {
     /// List the built-in scenes (the paper's 14 objects) with their sizes.
     Scenes(cmd::scenes::ScenesArgs),
+    /// Render views of Ξ of a simulated scene and write the object cloud Γ (PLY).
+    Cloud(cmd::cloud::CloudArgs),
     /// Benchmarks of the core's stages.
     Bench {
         #[command(subcommand)]
@@ -48,6 +50,7 @@ fn main() -> std::process::ExitCode {
         }
         Some(c) => match c {
             Command::Scenes(a) => cmd::scenes::run(&a),
+            Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Bench { what } => match what {
                 BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
             },

@@ -1,3 +1,4 @@
 //! One module per subcommand.
 pub mod bench_perception;
+pub mod cloud;
 pub mod scenes;
