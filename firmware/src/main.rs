@@ -16,6 +16,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Record a grasp demonstration on its training object (.ggd file).
+    Demo(cmd::demo::DemoArgs),
     /// List the built-in scenes (the paper's 14 objects) with their sizes.
     Scenes(cmd::scenes::ScenesArgs),
     /// Render views of Ξ of a simulated scene and write the object cloud Γ (PLY).
@@ -49,6 +51,7 @@ fn main() -> std::process::ExitCode {
             Ok(())
         }
         Some(c) => match c {
+            Command::Demo(a) => cmd::demo::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Bench { what } => match what {
