@@ -24,6 +24,8 @@ enum Command {
     Map(cmd::map::MapArgs),
     /// List the built-in scenes (the paper's 14 objects) with their sizes.
     Scenes(cmd::scenes::ScenesArgs),
+    /// Render views of Ξ of a simulated scene and write the object cloud Γ (PLY).
+    Cloud(cmd::cloud::CloudArgs),
     /// Benchmarks of the core's stages.
     Bench {
         #[command(subcommand)]
@@ -59,6 +61,7 @@ fn main() -> std::process::ExitCode {
             Command::Scan(a) => cmd::scan::run(&a),
             Command::Map(a) => cmd::map::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
+            Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Bench { what } => match what {
                 BenchWhat::Map(a) => cmd::bench::run_map(&a),
                 BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
