@@ -28,19 +28,25 @@
 
 use crate::camera::Intrinsics;
 use crate::controller::{
-    Backend, BackendError, FrameReport, GraspId, GraspReport, MAX_VIEWS, MapStats, Utility, ViewId, ViewMask,
+    Backend, BackendError, FrameReport, GraspId, GraspReport, MAX_VIEWS, MapStats, Utility, ViewId,
+    ViewMask,
 };
 use crate::depth::DepthFrame;
-use crate::grasp::{Candidate, ContactConfig, GraspModel, GraspPlan, Planner, PlannerWorkspace, QueryKernel};
+use crate::grasp::{
+    Candidate, ContactConfig, GraspModel, GraspPlan, Planner, PlannerWorkspace, QueryKernel,
+};
 use crate::hand::{HAND_BOXES, HandConfig, LINK_BOXES, LINKS, Obb, Waypoint};
 use crate::math::{Aabb, Pose, Vec3, pose_is_finite};
 use crate::nbv::contact;
 use crate::nbv::gain::{GainTable, SensorModel};
 use crate::nbv::grid::{Cell, VirtualCamera, VoxelBlock};
 use crate::nbv::safety::CollisionModel;
-use crate::octree::{IntegrateError, Node, Octree, OctreeConfig, ProjectiveIntegrator, ScanOptions};
+use crate::octree::{
+    IntegrateError, Node, Octree, OctreeConfig, ProjectiveIntegrator, ScanOptions,
+};
 use crate::perception::{
-    self, CloudPoint, FeatureConfig, IndexEntry, Label, ObjectCloud, PerceptionConfig, PerceptionError, Scan,
+    self, CloudPoint, FeatureConfig, IndexEntry, Label, ObjectCloud, PerceptionConfig,
+    PerceptionError, Scan,
 };
 use crate::rng::Prng;
 use crate::surface::SurfacePoint;
@@ -201,9 +207,14 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         if models.is_empty() {
             return Err(ActiveError::NoModel);
         }
-        let octree = Octree::new(storage.nodes, OctreeConfig::new(cfg.resolution)).map_err(|_| ActiveError::Octree)?;
-        let cloud =
-            ObjectCloud::new(storage.cloud, storage.cloud_table, ObjectCloud::DEFAULT_VOXEL).map_err(|_| ActiveError::Cloud)?;
+        let octree = Octree::new(storage.nodes, OctreeConfig::new(cfg.resolution))
+            .map_err(|_| ActiveError::Octree)?;
+        let cloud = ObjectCloud::new(
+            storage.cloud,
+            storage.cloud_table,
+            ObjectCloud::DEFAULT_VOXEL,
+        )
+        .map_err(|_| ActiveError::Cloud)?;
         let lo = octree.log_odds_model();
         let sensor = SensorModel {
             l_occ: lo.hit,
@@ -307,7 +318,10 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         if let Some(t) = self.table {
             // Keep the region on the object's side of the table (z-up tables).
             if t.normal.z > 0.9 {
-                r.min.z = r.min.z.max(t.offset / t.normal.z - self.cfg.resolution as f32);
+                r.min.z = r
+                    .min
+                    .z
+                    .max(t.offset / t.normal.z - self.cfg.resolution as f32);
             }
         }
         Some(r)
@@ -339,11 +353,16 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         f(&first.world_from_hand, &first.config);
         for pair in wps.windows(2) {
             let (a, b) = (&pair[0], &pair[1]);
-            let d = (b.world_from_hand.translation.vector - a.world_from_hand.translation.vector).norm();
-            let angle = a.world_from_hand.rotation.angle_to(&b.world_from_hand.rotation);
+            let d = (b.world_from_hand.translation.vector - a.world_from_hand.translation.vector)
+                .norm();
+            let angle = a
+                .world_from_hand
+                .rotation
+                .angle_to(&b.world_from_hand.rotation);
             // Fingers reach ~0.17 m from the wrist: rotation moves them too.
             let travel = d + angle * 0.17 + a.config.max_abs_difference(&b.config) * 0.08;
-            let steps = libm::ceilf(travel / self.cfg.sweep_step.max(1e-4)).clamp(1.0, 256.0) as usize;
+            let steps =
+                libm::ceilf(travel / self.cfg.sweep_step.max(1e-4)).clamp(1.0, 256.0) as usize;
             for s in 1..=steps {
                 let t = s as f32 / steps as f32;
                 let pose = a.world_from_hand.lerp_slerp(&b.world_from_hand, t);
@@ -354,7 +373,11 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
     }
 
     /// Builds Λc for `plan` in the block: region, map content and marks.
-    fn build_swept_block<'b>(&self, plan: &GraspPlan, cells: &'b mut [Cell]) -> Result<VoxelBlock<'b>, BackendError> {
+    fn build_swept_block<'b>(
+        &self,
+        plan: &GraspPlan,
+        cells: &'b mut [Cell],
+    ) -> Result<VoxelBlock<'b>, BackendError> {
         let hand = &self.planner.hand;
         let mut region = Aabb::EMPTY;
         self.for_each_swept_pose(plan, |pose, q| {
@@ -365,7 +388,8 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         if region.is_empty() {
             return Err(BackendError::Internal);
         }
-        let mut block = VoxelBlock::new(cells, &region, self.cfg.resolution as f32).map_err(|_| BackendError::Capacity)?;
+        let mut block = VoxelBlock::new(cells, &region, self.cfg.resolution as f32)
+            .map_err(|_| BackendError::Capacity)?;
         Self::fill_block(&self.octree, &mut block);
         self.for_each_swept_pose(plan, |pose, q| {
             for b in hand.collision_boxes(pose, q).iter() {
@@ -383,14 +407,21 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
                 }
             }
             for (i, b) in boxes.iter().enumerate().take(HAND_BOXES) {
-                if in_contact.get(LINK_BOXES[i].link.index()).copied().unwrap_or(false) {
+                if in_contact
+                    .get(LINK_BOXES[i].link.index())
+                    .copied()
+                    .unwrap_or(false)
+                {
                     block.mark_obb(b, false);
                 }
             }
         }
         let r = self.cfg.contact_clearance;
         for c in plan.contacts.iter() {
-            let cube = Obb::from_aabb(&Aabb::from_corners(c.p - Vec3::new(r, r, r), c.p + Vec3::new(r, r, r)));
+            let cube = Obb::from_aabb(&Aabb::from_corners(
+                c.p - Vec3::new(r, r, r),
+                c.p + Vec3::new(r, r, r),
+            ));
             block.mark_obb(&cube, false);
         }
         Ok(block)
@@ -409,8 +440,13 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         let plan = self.slot(g)?;
         let mut block = self.build_swept_block(plan, cells)?;
         for v in candidates.iter() {
-            let pose = self.views.get(v as usize).map_err(|_| BackendError::UnknownView)?;
-            out[v as usize] = block.visible_gain(&self.cfg.gain_camera, pose, &self.gain, self.occupied_l).u2();
+            let pose = self
+                .views
+                .get(v as usize)
+                .map_err(|_| BackendError::UnknownView)?;
+            out[v as usize] = block
+                .visible_gain(&self.cfg.gain_camera, pose, &self.gain, self.occupied_l)
+                .u2();
         }
         Ok(())
     }
@@ -448,7 +484,12 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         self.views.get(v as usize).ok().copied()
     }
 
-    fn integrate(&mut self, v: ViewId, frame: &DepthFrame<'_>, rng: &mut Prng) -> Result<FrameReport, BackendError> {
+    fn integrate(
+        &mut self,
+        v: ViewId,
+        frame: &DepthFrame<'_>,
+        rng: &mut Prng,
+    ) -> Result<FrameReport, BackendError> {
         // Check everything first: a rejected frame changes nothing.
         if !frame_is_usable(frame) || self.view_pose(v).is_none() {
             return Err(BackendError::BadFrame);
@@ -469,7 +510,7 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         let object_points = match report {
             Ok(r) => {
                 self.table = Some(r.segmentation.table.plane);
-                r.merge.added as u32 + r.merge.merged as u32
+                r.merge.added.saturating_add(r.merge.merged)
             }
             Err(PerceptionError::Cloud(_)) => {
                 degraded = true;
@@ -479,7 +520,10 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
             Err(PerceptionError::Backproject(_)) => return Err(BackendError::BadFrame),
         };
         // Λ ← updateOcTree(Λ, γ, ξ).
-        match self.integrator.integrate(&mut self.octree, frame, &self.cfg.scan) {
+        match self
+            .integrator
+            .integrate(&mut self.octree, frame, &self.cfg.scan)
+        {
             Ok(_) => {}
             Err(IntegrateError::OutOfNodes { .. }) => degraded = true,
             Err(_) => degraded = true,
@@ -492,7 +536,9 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
             self.index_starts,
             self.index_entries,
         ) {
-            if perception::compute_features(&self.cloud, &index, &self.cfg.features, self.surface).is_ok() {
+            if perception::compute_features(&self.cloud, &index, &self.cfg.features, self.surface)
+                .is_ok()
+            {
                 self.surface_len = self.cloud.len();
             } else {
                 degraded = true;
@@ -581,7 +627,8 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         match which {
             Utility::Contact(g) => {
                 let plan = self.slot(g)?;
-                let normals: heapless::Vec<Vec3, LINKS> = plan.finger_normals.iter().map(|p| p.normal).collect();
+                let normals: heapless::Vec<Vec3, LINKS> =
+                    plan.finger_normals.iter().map(|p| p.normal).collect();
                 let mut z = [core::f32::consts::FRAC_PI_2; crate::grasp::CONTACT_CAPACITY];
                 for (i, c) in plan.contacts.iter().enumerate() {
                     let eyes = self
@@ -594,7 +641,12 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
                     }
                 }
                 for v in candidates.iter() {
-                    let eye = self.views.get(v as usize).map_err(|_| BackendError::UnknownView)?.translation.vector;
+                    let eye = self
+                        .views
+                        .get(v as usize)
+                        .map_err(|_| BackendError::UnknownView)?
+                        .translation
+                        .vector;
                     out[v as usize] = contact::u1(&eye, &plan.contacts, &normals, &z);
                 }
                 Ok(())
@@ -607,13 +659,18 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
                     }
                     return Ok(());
                 };
-                let mut block =
-                    VoxelBlock::new(self.block, &region, self.cfg.resolution as f32).map_err(|_| BackendError::Capacity)?;
+                let mut block = VoxelBlock::new(self.block, &region, self.cfg.resolution as f32)
+                    .map_err(|_| BackendError::Capacity)?;
                 Self::fill_block(&self.octree, &mut block);
                 block.mark_all();
                 for v in candidates.iter() {
-                    let pose = self.views.get(v as usize).map_err(|_| BackendError::UnknownView)?;
-                    out[v as usize] = block.visible_gain(&self.cfg.gain_camera, pose, &self.gain, self.occupied_l).u2();
+                    let pose = self
+                        .views
+                        .get(v as usize)
+                        .map_err(|_| BackendError::UnknownView)?;
+                    out[v as usize] = block
+                        .visible_gain(&self.cfg.gain_camera, pose, &self.gain, self.occupied_l)
+                        .u2();
                 }
                 Ok(())
             }
@@ -629,8 +686,12 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
     fn p_collision(&mut self, id: GraspId) -> Result<f32, BackendError> {
         let cells = core::mem::take(&mut self.block);
         let result = self.slot(id).and_then(|plan| {
-            self.build_swept_block(plan, &mut *cells)
-                .map(|block| self.cfg.collision.kappa(block.marked_logodds()).p_collision())
+            self.build_swept_block(plan, &mut *cells).map(|block| {
+                self.cfg
+                    .collision
+                    .kappa(block.marked_logodds())
+                    .p_collision()
+            })
         });
         self.block = cells;
         result

@@ -33,6 +33,7 @@
     deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
 )]
 
+pub mod active;
 pub mod camera;
 pub mod clock;
 pub mod console;

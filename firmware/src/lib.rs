@@ -6,3 +6,4 @@
 
 pub mod eval;
 pub mod runner;
+pub mod trial;

@@ -16,6 +16,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Run one complete grasp trial on the simulator (the default command).
+    Run(cmd::run::RunArgs),
     /// Record a grasp demonstration on its training object (.ggd file).
     Demo(cmd::demo::DemoArgs),
     /// Render a built-in scene into a scan directory (depth.png, camera.json, points.ply).
@@ -52,11 +54,9 @@ fn main() -> std::process::ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let cli = Cli::parse();
     let result: anyhow::Result<()> = match cli.command {
-        None => {
-            println!("gazegrasp: no command given; see --help");
-            Ok(())
-        }
+        None => cmd::run::run(&cmd::run::RunArgs::default()),
         Some(c) => match c {
+            Command::Run(a) => cmd::run::run(&a),
             Command::Demo(a) => cmd::demo::run(&a),
             Command::Scan(a) => cmd::scan::run(&a),
             Command::Map(a) => cmd::map::run(&a),

@@ -12,9 +12,10 @@ use std::time::{Duration, Instant as WallInstant};
 use anyhow::{Context, anyhow};
 use gazegrasp_core::active::{ActiveConfig, ActiveStorage, ActiveVision};
 use gazegrasp_core::clock::Instant;
-use gazegrasp_core::controller::{Backend, Config, Controller, GraspId, Phase, Summary, TraceEvent};
+use gazegrasp_core::controller::{Config, Controller, GraspId, Phase, Summary, TraceEvent};
 use gazegrasp_core::grasp::{
-    Candidate, Demonstration, GraspModel, GraspPlan, GraspType, LearnConfig, Planner, PlannerConfig, QueryKernel,
+    Candidate, Demonstration, GraspModel, GraspPlan, GraspType, LearnConfig, Planner,
+    PlannerConfig, QueryKernel,
 };
 use gazegrasp_core::hand::{LinkId, Waypoint};
 use gazegrasp_core::math::Vec3;
@@ -51,8 +52,10 @@ pub fn learn_models(types: &[GraspType]) -> anyhow::Result<Vec<Model>> {
             GraspType::Pinch => PINCH_DEMO,
             GraspType::Power => POWER_DEMO,
         };
-        let demo = Demonstration::parse(bytes).map_err(|e| anyhow!("demonstration {}: {e}", t.name()))?;
-        let model = GraspModel::learn(&demo, &LearnConfig::default()).map_err(|e| anyhow!("learning {}: {e}", t.name()))?;
+        let demo =
+            Demonstration::parse(bytes).map_err(|e| anyhow!("demonstration {}: {e}", t.name()))?;
+        let model = GraspModel::learn(&demo, &LearnConfig::default())
+            .map_err(|e| anyhow!("learning {}: {e}", t.name()))?;
         out.push(model);
     }
     Ok(out)
@@ -254,13 +257,20 @@ pub fn run_trial(
     let planner = Planner::new(PlannerConfig::default());
     let backend = ActiveVision::new(setup.active, views.clone(), models, planner, storage.lend())
         .map_err(|e| anyhow!("backend: {e}"))?;
-    let controller = Controller::new(backend, setup.controller, setup.seed).map_err(|e| anyhow!("configuration: {e}"))?;
+    let controller = Controller::new(backend, setup.controller, setup.seed)
+        .map_err(|e| anyhow!("configuration: {e}"))?;
 
     let clock = SimClock::new(Instant::ZERO);
     let arm = SimArm::new(ArmConfig::default(), clock.clone(), *views.head());
     let noise_seed = Prng::derive(setup.seed, &[STREAM_NOISE]).next_u64();
-    let camera = SimDepthCamera::new(scene.clone(), cam_cfg, noise_seed, arm.wrist(), clock.clone())
-        .map_err(|e| anyhow!("camera: {e}"))?;
+    let camera = SimDepthCamera::new(
+        scene.clone(),
+        cam_cfg,
+        noise_seed,
+        arm.wrist(),
+        clock.clone(),
+    )
+    .map_err(|e| anyhow!("camera: {e}"))?;
     let mut runner = Runner::new(controller, camera, arm, SimHand::new(), clock.clone());
 
     let mut trace = Vec::new();
@@ -298,7 +308,11 @@ pub fn run_trial(
             };
             (v.to_string(), format!("controller failed: {r}"), None)
         }
-        (p, _) => ("no_grasp".to_string(), format!("trial ended in phase {p}"), None),
+        (p, _) => (
+            "no_grasp".to_string(),
+            format!("trial ended in phase {p}"),
+            None,
+        ),
     };
     Ok(TrialReport {
         trace,

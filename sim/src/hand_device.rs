@@ -56,7 +56,12 @@ impl hal_hand::Hand for SimHand {
         if !targets.is_valid() {
             return Err(hal_hand::ErrorKind::InvalidTarget);
         }
-        for (i, (p, t)) in self.position.iter_mut().zip(targets.position.iter()).enumerate() {
+        for (i, (p, t)) in self
+            .position
+            .iter_mut()
+            .zip(targets.position.iter())
+            .enumerate()
+        {
             let (lo, hi) = hal_hand::limits(i);
             *p = t.clamp(lo, hi);
         }
@@ -102,7 +107,10 @@ mod tests {
         h.set_targets(&JointTargets::new(t, 1.0)).unwrap();
         assert!((h.position()[1] - hal_hand::limits(1).1).abs() < 1e-6);
         t[1] = f32::NAN;
-        assert_eq!(h.set_targets(&JointTargets::new(t, 1.0)), Err(hal_hand::ErrorKind::InvalidTarget));
+        assert_eq!(
+            h.set_targets(&JointTargets::new(t, 1.0)),
+            Err(hal_hand::ErrorKind::InvalidTarget)
+        );
         h.inject_fault(hal_hand::ErrorKind::Watchdog);
         assert_eq!(h.feedback().unwrap_err(), hal_hand::ErrorKind::Watchdog);
         assert!(h.set_targets(&JointTargets::new([0.0; 15], 1.0)).is_err());

@@ -4,5 +4,6 @@ pub mod bench_perception;
 pub mod cloud;
 pub mod demo;
 pub mod map;
+pub mod run;
 pub mod scan;
 pub mod scenes;

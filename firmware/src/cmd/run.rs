@@ -1,0 +1,278 @@
+//! `gazegrasp run`: one complete grasp trial on the simulator.
+
+use anyhow::{Context, anyhow};
+use clap::Args;
+use gazegrasp_core::controller::{Config, Event, Strategy, TraceEvent, ViewBudget};
+use gazegrasp_core::grasp::GraspType;
+use gazegrasp_firmware::trial::{TrialReport, TrialSetup, learn_models, run_trial};
+use gazegrasp_sim::capture::load_scene;
+
+/// Arguments of `gazegrasp run`.
+#[derive(Args, Debug, Clone)]
+pub struct RunArgs {
+    /// A built-in scene (see `gazegrasp scenes`) or a scene file (*.toml).
+    #[arg(long, default_value = "mug1")]
+    pub scene: String,
+    /// The trial's seed (object pose jitter, camera noise, planner, RANSAC).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// View selection: nbv (the paper's), random, full (7 views), single.
+    #[arg(long, default_value = "nbv")]
+    pub strategy: String,
+    /// Random strategy only: phase-1 and phase-2 view budget, e.g. 3,2.
+    #[arg(long)]
+    pub budget: Option<String>,
+    /// α: execute only when p_collision < α.
+    #[arg(long)]
+    pub alpha: Option<f32>,
+    /// β: stop safety exploration when the view's u2 ≤ β.
+    #[arg(long)]
+    pub beta: Option<f32>,
+    /// Grasp types to plan with: pinch, power or all.
+    #[arg(long = "type", default_value = "all")]
+    pub grasp_type: String,
+    /// Camera noise on or off.
+    #[arg(long, default_value = "on")]
+    pub noise: String,
+    /// Keep the scene's object pose (no per-trial jitter).
+    #[arg(long)]
+    pub no_jitter: bool,
+    /// Print the trace as JSON lines and a final summary object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+impl Default for RunArgs {
+    fn default() -> Self {
+        RunArgs {
+            scene: "mug1".into(),
+            seed: 1,
+            strategy: "nbv".into(),
+            budget: None,
+            alpha: None,
+            beta: None,
+            grasp_type: "all".into(),
+            noise: "on".into(),
+            no_jitter: false,
+            json: false,
+        }
+    }
+}
+
+/// Parses a strategy name (and an optional `P1,P2` budget for random).
+pub fn parse_strategy(name: &str, budget: Option<&str>) -> anyhow::Result<Strategy> {
+    Ok(match name {
+        "nbv" => Strategy::Nbv,
+        "random" => {
+            let budget = match budget {
+                None => None,
+                Some(b) => {
+                    let (a, c) = b
+                        .split_once(',')
+                        .ok_or_else(|| anyhow!("--budget wants P1,P2, got {b:?}"))?;
+                    Some(ViewBudget {
+                        phase1: a
+                            .trim()
+                            .parse()
+                            .with_context(|| format!("--budget phase 1 {a:?}"))?,
+                        phase2: c
+                            .trim()
+                            .parse()
+                            .with_context(|| format!("--budget phase 2 {c:?}"))?,
+                    })
+                }
+            };
+            Strategy::Random { budget }
+        }
+        "full" => Strategy::Full { views: 7 },
+        "single" => Strategy::Single,
+        other => {
+            return Err(anyhow!(
+                "unknown strategy {other:?}: use nbv, random, full or single"
+            ));
+        }
+    })
+}
+
+/// Parses `pinch`, `power` or `all`.
+pub fn parse_types(s: &str) -> anyhow::Result<Vec<GraspType>> {
+    match s {
+        "all" => Ok(GraspType::ALL.to_vec()),
+        other => GraspType::from_name(other)
+            .map(|t| vec![t])
+            .ok_or_else(|| anyhow!("unknown grasp type {other:?}: use pinch, power or all")),
+    }
+}
+
+/// Parses `on`/`off`.
+pub fn parse_on_off(flag: &str, s: &str) -> anyhow::Result<bool> {
+    match s {
+        "on" => Ok(true),
+        "off" => Ok(false),
+        other => Err(anyhow!("--{flag} wants on or off, got {other:?}")),
+    }
+}
+
+/// Builds the trial setup the arguments describe.
+pub fn setup_from(args: &RunArgs) -> anyhow::Result<TrialSetup> {
+    let scene = load_scene(&args.scene).map_err(|e| anyhow!("{e}"))?;
+    let mut setup = TrialSetup::new(scene, args.seed);
+    let mut cfg = Config {
+        strategy: parse_strategy(&args.strategy, args.budget.as_deref())?,
+        ..setup.controller
+    };
+    if let Some(a) = args.alpha {
+        cfg.alpha = a;
+    }
+    if let Some(b) = args.beta {
+        cfg.beta = b;
+    }
+    cfg.validate().map_err(|e| anyhow!("{e}"))?;
+    setup.controller = cfg;
+    setup.noise = parse_on_off("noise", &args.noise)?;
+    if args.no_jitter {
+        setup.jitter = None;
+    }
+    Ok(setup)
+}
+
+fn describe(e: &TraceEvent) -> String {
+    let head = format!("[{:>8.2}s] {:<10}", e.t_us as f64 * 1e-6, e.phase.name());
+    let body = match e.event {
+        Event::Started { seed } => format!("trial started, seed {seed}"),
+        Event::ViewChosen {
+            view,
+            rule,
+            utility,
+        } => {
+            format!(
+                "view {view:>2} chosen by {:<7} utility {utility:.5}",
+                rule.as_str()
+            )
+        }
+        Event::Integrated {
+            view,
+            object_points,
+            cloud_points,
+            degraded,
+        } => format!(
+            "view {view:>2} integrated: {object_points} object points, |Γ| = {cloud_points}{}",
+            if degraded {
+                " (degraded: a store is full)"
+            } else {
+                ""
+            }
+        ),
+        Event::GraspFound {
+            grasp,
+            score,
+            contacts,
+        } => {
+            format!(
+                "grasp {} found, score {score:.2}, {contacts} contacts; |T| = {}",
+                grasp.0, e.trajectories
+            )
+        }
+        Event::NoGrasp => "no grasp on the current cloud".into(),
+        Event::Chosen { grasp, p_collision } => {
+            format!(
+                "phase 1 stopped at |V| = {}; τ* = grasp {} (p_collision {p_collision:.4})",
+                e.views, grasp.0
+            )
+        }
+        Event::SafetyStopped { value } => format!("safety exploration stopped (u2 = {value:.5})"),
+        Event::Decision {
+            grasp,
+            p_collision,
+            execute,
+        } => format!(
+            "grasp {}: p_collision {p_collision:.4} → {}",
+            grasp.0,
+            if execute { "execute" } else { "reject" }
+        ),
+        Event::Rejected { grasp, rejections } => {
+            format!("grasp {} rejected (rejections: {rejections})", grasp.0)
+        }
+        Event::Fault { device, retry } => {
+            format!("{device:?} fault{}", if retry { ", retrying" } else { "" })
+        }
+        Event::ViewUnreachable { view } => format!("view {view} unreachable, excluded"),
+        Event::Executed { grasp } => format!("grasp {} executed", grasp.0),
+        Event::Failed { reason } => format!("trial failed: {reason}"),
+    };
+    format!("{head} {body}")
+}
+
+/// The final summary object of `--json`.
+pub fn summary_json(r: &TrialReport) -> serde_json::Value {
+    let s = &r.summary;
+    serde_json::json!({
+        "success": r.verdict == "success",
+        "verdict": r.verdict,
+        "reason": r.reason,
+        "phase": s.phase.to_string(),
+        "views_phase1": s.views_phase1,
+        "views_phase2": s.views_phase2,
+        "grasp_views": s.grasp_views,
+        "p_collision": s.p_collision,
+        "rejections": s.rejections,
+        "sim_time_s": r.sim_time.as_secs_f64(),
+        "trial_ms": r.trial_ms,
+    })
+}
+
+/// Runs `gazegrasp run`.
+pub fn run(args: &RunArgs) -> anyhow::Result<()> {
+    let setup = setup_from(args)?;
+    let models = learn_models(&parse_types(&args.grasp_type)?)?;
+    if !args.json {
+        println!(
+            "gazegrasp: scene {}, seed {}, strategy {}, α = {}, β = {}",
+            setup.scene.name,
+            setup.seed,
+            setup.controller.strategy.name(),
+            setup.controller.alpha,
+            setup.controller.beta
+        );
+    }
+    let json = args.json;
+    let report = run_trial(&setup, &models, |e| {
+        if json {
+            if let Ok(s) = serde_json::to_string(e) {
+                println!("{s}");
+            }
+        } else {
+            println!("{}", describe(e));
+        }
+    })?;
+    if json {
+        println!("{}", summary_json(&report));
+    } else {
+        if let Some(g) = &report.grasp {
+            println!(
+                "grasp: {} contacts on {} links, palm at ({:.3}, {:.3}, {:.3}), score {:.2}",
+                g.contacts.len(),
+                g.finger_normals.len(),
+                g.candidate.world_from_hand.translation.x,
+                g.candidate.world_from_hand.translation.y,
+                g.candidate.world_from_hand.translation.z,
+                g.candidate.score
+            );
+        }
+        let s = &report.summary;
+        println!(
+            "result: {} ({}) — views {} + {} (grasp fixed after {}), p_collision {}, rejections {}, {:.1} s simulated, {:.0} ms",
+            report.verdict,
+            report.reason,
+            s.views_phase1,
+            s.views_phase2,
+            s.grasp_views,
+            s.p_collision
+                .map_or("none".to_string(), |p| format!("{p:.4}")),
+            s.rejections,
+            report.sim_time.as_secs_f64(),
+            report.trial_ms
+        );
+    }
+    Ok(())
+}
