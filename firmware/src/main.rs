@@ -18,6 +18,8 @@ struct Cli {
 enum Command {
     /// Record a grasp demonstration on its training object (.ggd file).
     Demo(cmd::demo::DemoArgs),
+    /// Build Γ from views, plan grasps, judge the best on the true geometry.
+    Grasp(cmd::grasp::GraspArgs),
     /// List the built-in scenes (the paper's 14 objects) with their sizes.
     Scenes(cmd::scenes::ScenesArgs),
     /// Benchmarks of the core's stages.
@@ -29,6 +31,15 @@ enum Command {
 
 #[derive(Subcommand, Debug)]
 enum BenchWhat {
+    /// Grasp planning: ≥ 300 ranked candidates on a 20 000-point cloud.
+    Grasp {
+        /// Repetitions (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Print JSON lines instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Back-projection, segmentation, merge and features for one 640×480 frame.
     Perception {
         /// Repetitions (the median is reported).
@@ -50,9 +61,11 @@ fn main() -> std::process::ExitCode {
         }
         Some(c) => match c {
             Command::Demo(a) => cmd::demo::run(&a),
+            Command::Grasp(a) => cmd::grasp::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Bench { what } => match what {
                 BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
+                BenchWhat::Grasp { runs, json } => cmd::bench_grasp::run(runs, json),
             },
         },
     };

@@ -695,3 +695,151 @@ pub fn epsilon_estimate(ws: &[[f64; 6]]) -> f32 {
     }
     best as f32
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::demo::{demo_setup, record, training_object};
+    use gazegrasp_core::grasp::GraspType;
+    use gazegrasp_core::hand::{Phalanx, Waypoint};
+    use parry3d::shape::Ball;
+
+    fn demo_trajectory(t: GraspType) -> Trajectory {
+        let rec = record(t).unwrap();
+        let s = demo_setup(t);
+        Trajectory::reach_to_grasp(
+            &Waypoint {
+                world_from_hand: s.world_from_hand,
+                config: rec.header.grasp,
+            },
+            &s.pre_grasp,
+            &(s.world_from_hand.rotation * s.approach),
+            0.1,
+            8,
+            4,
+        )
+        .unwrap()
+    }
+
+    #[test]
+    fn hand_built_force_closure_grasps_pass() {
+        for t in GraspType::ALL {
+            let obj = training_object(t);
+            let j = Judge::default().judge(&demo_trajectory(t), &obj.world(), &[]);
+            assert_eq!(j.verdict, Verdict::Success, "{t:?}: {}", j.reason);
+            assert!(j.force_closure && j.epsilon > 0.0);
+            assert!(j.max_force > 0.0 && j.max_force <= 10.0);
+        }
+    }
+
+    #[test]
+    fn collision_on_the_approach_is_reported_with_link_and_waypoint() {
+        // The pinch trajectory against a box 8 cm thick instead of 3: a finger
+        // lands on its top on the way down.
+        let mut obj = training_object(GraspType::Pinch);
+        obj.shape = parry3d::shape::SharedShape::new(Cuboid::new(Vec3::new(0.04, 0.025, 0.04)));
+        let j = Judge::default().judge(&demo_trajectory(GraspType::Pinch), &obj.world(), &[]);
+        match j.verdict {
+            Verdict::Collision {
+                link,
+                waypoint,
+                with,
+            } => {
+                assert_eq!(with, Obstacle::Object);
+                assert!(waypoint > 0 && waypoint <= 8, "{waypoint}");
+                let (_, ph) = link.finger_phalanx().unwrap();
+                assert_eq!(ph, Phalanx::Distal, "{}", link.name());
+            }
+            other => panic!("expected a collision, got {other:?}: {}", j.reason),
+        }
+        // The same box lowered under the table plane: the table is hit.
+        let mut low = training_object(GraspType::Pinch);
+        low.world_from_object = Pose::translation(0.0, 0.0, -1.0);
+        let mut t = demo_trajectory(GraspType::Pinch);
+        let wps: Vec<Waypoint> = t
+            .waypoints()
+            .iter()
+            .map(|w| Waypoint {
+                world_from_hand: Pose::translation(0.0, 0.0, -0.2) * w.world_from_hand,
+                config: w.config,
+            })
+            .collect();
+        t = Trajectory::from_waypoints(&wps, t.closure_start(), t.approach()).unwrap();
+        let j = Judge::default().judge(&t, &low.world(), &[]);
+        assert!(
+            matches!(
+                j.verdict,
+                Verdict::Collision {
+                    with: Obstacle::Table,
+                    ..
+                }
+            ),
+            "{:?}",
+            j.verdict
+        );
+    }
+
+    fn sphere_world(ball: &Ball) -> JudgeWorld<'_> {
+        JudgeWorld {
+            object: ball,
+            world_from_object: Pose::translation(0.0, 0.0, 0.1),
+            mass: 0.2,
+            com: Point3::new(0.0, 0.0, 0.1),
+            table_z: None,
+        }
+    }
+
+    #[test]
+    fn two_finger_sphere_grasps_need_antipodal_contacts() {
+        let ball = Ball::new(0.04);
+        let w = sphere_world(&ball);
+        let c = Vec3::new(0.0, 0.0, 0.1);
+        let contact = |link: u8, dir: Vec3| JudgeContact {
+            link: LinkId(link),
+            point: c + dir * 0.04,
+            normal: -dir,
+        };
+        let judge = Judge::default();
+        let anti = [contact(3, Vec3::x()), contact(6, -Vec3::x())];
+        let q = judge.quality(&w, &anti);
+        assert!(q.lifts, "{}", q.failed);
+        assert!(
+            !q.force_closure,
+            "two point contacts never resist torsion about their axis"
+        );
+        for deg in [150.0f32, 120.0, 90.0] {
+            let a = deg.to_radians();
+            let non = [
+                contact(3, Vec3::x()),
+                contact(6, Vec3::new(a.cos(), a.sin(), 0.0)),
+            ];
+            assert!(!judge.quality(&w, &non).lifts, "{deg} deg apart lifts");
+        }
+        // Antipodal but too weak: a 5 kg ball needs more than 10 N per finger.
+        let heavy = JudgeWorld {
+            mass: 5.0,
+            ..sphere_world(&ball)
+        };
+        assert!(!judge.quality(&heavy, &anti).lifts);
+    }
+
+    #[test]
+    fn force_closure_lp_matches_known_cases() {
+        // The 12 signed unit wrenches positively span R^6; without one of them
+        // they do not.
+        let mut ws: Vec<[f64; 6]> = Vec::new();
+        for k in 0..6 {
+            for s in [-1.0, 1.0] {
+                let mut w = [0.0; 6];
+                w[k] = s;
+                ws.push(w);
+            }
+        }
+        assert!(force_closure(&ws));
+        // ε of the cross-polytope is 1/√6; the estimate is an upper bound.
+        let e = epsilon_estimate(&ws);
+        assert!(e >= 1.0 / 6f32.sqrt() - 1e-4 && e < 0.55, "{e}");
+        ws.pop();
+        assert!(!force_closure(&ws));
+    }
+}

@@ -40,6 +40,7 @@ pub mod capture;
 pub mod demo;
 pub mod grasp_features;
 pub mod grasp_lp;
+pub mod grasp_plan;
 pub mod judge;
 pub mod mesh;
 pub mod mesh_io;

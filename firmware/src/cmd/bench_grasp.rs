@@ -1,0 +1,102 @@
+//! `gazegrasp bench grasp [--json]`: planning time for ≥ 300 ranked candidates
+//! on a 20 000-point cloud (an analytic box, curvatures estimated from 1.5 cm
+//! neighbourhoods), for each grasp type. Target: under 1 s (release build).
+
+use gazegrasp_core::grasp::{Candidate, GraspType, Plane, Planner, PlannerConfig, synthetic};
+use gazegrasp_core::math::Vec3;
+use gazegrasp_core::rng::Prng;
+use gazegrasp_sim::grasp_plan::{PlannerBuffers, builtin_model};
+use std::time::Instant;
+
+/// One measurement.
+#[derive(serde::Serialize, Debug)]
+pub struct GraspBench {
+    /// Grasp type.
+    pub grasp_type: &'static str,
+    /// Points in the cloud.
+    pub cloud_points: usize,
+    /// Ranked candidates returned.
+    pub candidates: usize,
+    /// Stage-one candidates.
+    pub stage1: usize,
+    /// Energy evaluations.
+    pub evaluations: usize,
+    /// Median planning time over the runs, ms.
+    pub plan_ms: f64,
+    /// Fastest run, ms.
+    pub min_ms: f64,
+    /// Runs.
+    pub runs: usize,
+}
+
+/// The benchmark cloud: a 100 × 60 × 150 mm box on the table, ≈ 20 000 points.
+pub fn bench_cloud() -> Vec<gazegrasp_core::surface::SurfacePoint> {
+    let mut c = Vec::new();
+    let h = Vec3::new(0.05, 0.03, 0.075);
+    synthetic::box_surface(Vec3::new(0.0, 0.0, h.z), h, 0.00165, false, |p| c.push(p));
+    gazegrasp_sim::grasp_features::estimate_curvatures(&mut c, 0.015);
+    c
+}
+
+/// Measures each grasp type `runs` times.
+pub fn measure(runs: usize) -> anyhow::Result<Vec<GraspBench>> {
+    let cloud = bench_cloud();
+    let planner = Planner::new(PlannerConfig {
+        table: Some(Plane {
+            normal: Vec3::z(),
+            offset: 0.0,
+        }),
+        ..PlannerConfig::default()
+    });
+    let mut out = Vec::new();
+    for t in GraspType::ALL {
+        let m = builtin_model(t).map_err(anyhow::Error::msg)?;
+        let mut bufs = PlannerBuffers::new(cloud.len(), planner.cfg.query_samples, 3000);
+        let mut times = Vec::new();
+        let mut last = None;
+        for r in 0..runs.max(1) {
+            let mut ws = bufs.workspace();
+            let mut cands = vec![Candidate::ZERO; 300];
+            let t0 = Instant::now();
+            let s = planner.plan(&m, &cloud, &mut ws, &mut cands, &mut Prng::new(r as u64))?;
+            times.push(t0.elapsed().as_secs_f64() * 1e3);
+            last = Some(s);
+        }
+        times.sort_by(f64::total_cmp);
+        let s = last.unwrap_or_default();
+        out.push(GraspBench {
+            grasp_type: t.name(),
+            cloud_points: cloud.len(),
+            candidates: s.candidates,
+            stage1: s.stage1,
+            evaluations: s.evaluations,
+            plan_ms: times[times.len() / 2],
+            min_ms: times[0],
+            runs: times.len(),
+        });
+    }
+    Ok(out)
+}
+
+/// Prints the benchmark.
+pub fn run(runs: usize, json: bool) -> anyhow::Result<()> {
+    let b = measure(runs)?;
+    for r in &b {
+        if json {
+            println!("{}", serde_json::to_string(r)?);
+        } else {
+            println!(
+                "grasp planning ({}): {} points, {} ranked candidates ({} in stage one, {} evaluations): median {:.1} ms, min {:.1} ms over {} runs (target < 1000 ms)",
+                r.grasp_type,
+                r.cloud_points,
+                r.candidates,
+                r.stage1,
+                r.evaluations,
+                r.plan_ms,
+                r.min_ms,
+                r.runs
+            );
+        }
+    }
+    Ok(())
+}

@@ -1,0 +1,172 @@
+//! `gazegrasp grasp --scene NAME|FILE --views K1,K2,… [--type pinch|power|all]
+//! [--seed S] [--json] [--out GRASP.json]`: builds Γ from the views of the
+//! simulated Carmine, plans grasps (the paper's findGrasp(Γ, G)), and judges the
+//! best on the true geometry.
+
+use anyhow::{Context, anyhow};
+use gazegrasp_core::grasp::GraspType;
+use gazegrasp_sim::grasp_plan::{judge_plan, object_cloud, plan, scene_planner};
+use std::time::Instant;
+
+/// Arguments of `gazegrasp grasp`.
+#[derive(clap::Args, Debug)]
+pub struct GraspArgs {
+    /// Built-in scene name (one of the 14 objects) or a scene file (*.toml).
+    #[arg(long)]
+    pub scene: String,
+    /// Views of Ξ to build Γ from, comma-separated indices (0..33), or `all`.
+    #[arg(long, default_value = "0")]
+    pub views: String,
+    /// Grasp type: pinch, power or all.
+    #[arg(long = "type", default_value = "all")]
+    pub grasp_type: String,
+    /// Seed of the camera noise and the planner.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Ranked candidates kept per grasp type.
+    #[arg(long, default_value_t = 300)]
+    pub candidates: usize,
+    /// Print one JSON object as the last line.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the chosen grasp (pose, configuration, contacts, τ, F_τ) as JSON.
+    #[arg(long, value_name = "GRASP.json")]
+    pub out: Option<std::path::PathBuf>,
+}
+
+fn parse_views(s: &str) -> anyhow::Result<Vec<usize>> {
+    if s == "all" {
+        return Ok((0..34).collect());
+    }
+    s.split(',')
+        .filter(|x| !x.trim().is_empty())
+        .map(|x| {
+            x.trim()
+                .parse::<usize>()
+                .with_context(|| format!("bad view index {x:?}"))
+        })
+        .collect()
+}
+
+/// Runs the command.
+pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
+    let types: Vec<GraspType> = match args.grasp_type.as_str() {
+        "all" => GraspType::ALL.to_vec(),
+        other => vec![
+            GraspType::from_name(other)
+                .ok_or_else(|| anyhow!("unknown grasp type {other:?} (pinch, power, all)"))?,
+        ],
+    };
+    let views = parse_views(&args.views)?;
+    let scene = gazegrasp_sim::capture::load_scene(&args.scene).map_err(|e| anyhow!("{e}"))?;
+    let t0 = Instant::now();
+    let cloud = object_cloud(&scene, &views, args.seed, 0.003).map_err(anyhow::Error::msg)?;
+    let cloud_ms = t0.elapsed().as_secs_f64() * 1e3;
+    let planner = scene_planner(&scene);
+    let t1 = Instant::now();
+    let run = plan(&planner, &cloud, &types, args.candidates.max(1), args.seed)
+        .map_err(anyhow::Error::msg)?;
+    let plan_ms = t1.elapsed().as_secs_f64() * 1e3;
+    let judgement = run.chosen.as_ref().and_then(|(_, p)| judge_plan(&scene, p));
+    let (verdict, reason) = match (&run.chosen, &judgement) {
+        (None, _) => (
+            "no_grasp".to_string(),
+            "the planner found no grasp".to_string(),
+        ),
+        (Some(_), Some(j)) => (j.verdict.name().to_string(), j.reason.clone()),
+        (Some(_), None) => (
+            "no_grasp".to_string(),
+            "the scene has no object to judge".to_string(),
+        ),
+    };
+    let score = run.ranked.first().map(|(_, c)| c.score);
+    if !args.json {
+        println!(
+            "scene {} views {:?}: Γ has {} points ({:.0} ms)",
+            scene.name,
+            views,
+            cloud.len(),
+            cloud_ms
+        );
+        for (t, s) in &run.stats {
+            println!(
+                "  {}: {} ranked candidates (stage one {}, stage two {}, rejected {})",
+                t.name(),
+                s.candidates,
+                s.stage1,
+                s.stage2,
+                s.rejected
+            );
+        }
+        println!(
+            "  planning {:.0} ms, {} candidates in all",
+            plan_ms,
+            run.ranked.len()
+        );
+        let top: Vec<String> = run
+            .ranked
+            .iter()
+            .take(5)
+            .map(|(t, c)| format!("{}:{:.2}", t.name(), c.score))
+            .collect();
+        println!("  top scores: {}", top.join(" "));
+        if let Some((t, p)) = &run.chosen {
+            let tr = p.candidate.world_from_hand.translation.vector;
+            println!(
+                "  chosen: {} grasp, hand at ({:.3}, {:.3}, {:.3}), {} contacts:",
+                t.name(),
+                tr.x,
+                tr.y,
+                tr.z,
+                p.contacts.len()
+            );
+            let mut per: Vec<(String, usize, f32)> = Vec::new();
+            for c in &p.contacts {
+                match per.iter_mut().find(|x| x.0 == c.link.name()) {
+                    Some(e) => {
+                        e.1 += 1;
+                        e.2 += c.weight;
+                    }
+                    None => per.push((c.link.name().to_string(), 1, c.weight)),
+                }
+            }
+            for (l, n, w) in &per {
+                println!("    {l:<16} {n:3} points, weight {w:.3}");
+            }
+        }
+        println!("  judge: {verdict}: {reason}");
+    }
+    if let (Some(path), Some((t, p))) = (&args.out, &run.chosen) {
+        let doc = serde_json::json!({
+            "scene": scene.name,
+            "views": views,
+            "grasp_type": t.name(),
+            "candidate": p.candidate,
+            "contacts": p.contacts.as_slice(),
+            "finger_normals": p.finger_normals.as_slice(),
+            "trajectory": p.trajectory.waypoints(),
+            "closure_start": p.trajectory.closure_start(),
+            "verdict": verdict,
+            "reason": reason,
+        });
+        std::fs::write(path, serde_json::to_string_pretty(&doc)?)
+            .with_context(|| format!("writing {}", path.display()))?;
+    }
+    if args.json {
+        let summary = serde_json::json!({
+            "scene": scene.name,
+            "views": views,
+            "cloud_points": cloud.len(),
+            "candidates": run.ranked.len(),
+            "plan_ms": plan_ms,
+            "cloud_ms": cloud_ms,
+            "score": score,
+            "grasp_type": run.chosen.as_ref().map(|(t, _)| t.name()),
+            "contacts": run.chosen.as_ref().map(|(_, p)| p.contacts.len()),
+            "verdict": verdict,
+            "reason": reason,
+        });
+        println!("{summary}");
+    }
+    Ok(())
+}

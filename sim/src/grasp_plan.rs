@@ -1,0 +1,237 @@
+//! Host-side glue for grasp planning on the simulator: Γ from views of a scene,
+//! heap-allocated planner storage, the committed demonstrations, and one
+//! plan-then-judge run (what `gazegrasp grasp` and the evaluation tests do).
+
+use crate::capture::{CaptureError, capture_view};
+use crate::judge::{Judge, JudgeWorld, Judgement};
+use crate::scene::Scene;
+use gazegrasp_core::grasp::{
+    Candidate, ContactConfig, Demonstration, GraspModel, GraspPlan, GraspType, LearnConfig,
+    PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace, QueryKernel,
+};
+use gazegrasp_core::hand::LINKS;
+use gazegrasp_core::math::{Aabb, Point3, Vec3};
+use gazegrasp_core::perception::{
+    BackprojectConfig, CloudPoint, FeatureConfig, IndexEntry, Label, ObjectCloud, PerceptionConfig,
+    Scan, SegmentConfig, SpatialIndex, ViewId, compute_features, features::build_feature_index,
+    integrate_frame,
+};
+use gazegrasp_core::rng::Prng;
+use gazegrasp_core::surface::SurfacePoint;
+use std::collections::HashMap;
+
+/// The committed pinch demonstration.
+pub const PINCH_DEMO: &[u8] = include_bytes!("../demos/pinch.ggd");
+/// The committed power demonstration.
+pub const POWER_DEMO: &[u8] = include_bytes!("../demos/power.ggd");
+
+/// The learned model of a grasp type from the committed demonstration.
+pub fn builtin_model(t: GraspType) -> Result<GraspModel, String> {
+    let bytes = match t {
+        GraspType::Pinch => PINCH_DEMO,
+        GraspType::Power => POWER_DEMO,
+    };
+    let d = Demonstration::parse(bytes).map_err(|e| e.to_string())?;
+    GraspModel::learn(&d, &LearnConfig::default()).map_err(|e| e.to_string())
+}
+
+/// Heap storage for a [`PlannerWorkspace`].
+pub struct PlannerBuffers {
+    cloud: Vec<(u32, u32)>,
+    query_kernels: Vec<QueryKernel>,
+    query_entries: Vec<(u32, u32)>,
+    stage1: Vec<Candidate>,
+}
+
+impl PlannerBuffers {
+    /// Room for `points` cloud points, `per_link` query kernels per link and
+    /// `stage1` stage-one candidates.
+    pub fn new(points: usize, per_link: usize, stage1: usize) -> PlannerBuffers {
+        PlannerBuffers {
+            cloud: vec![(0, 0); points],
+            query_kernels: vec![QueryKernel::ZERO; per_link * LINKS],
+            query_entries: vec![(0, 0); per_link * LINKS],
+            stage1: vec![Candidate::ZERO; stage1],
+        }
+    }
+
+    /// The workspace over these buffers.
+    pub fn workspace(&mut self) -> PlannerWorkspace<'_> {
+        PlannerWorkspace::new(
+            &mut self.cloud,
+            &mut self.query_kernels,
+            &mut self.query_entries,
+            &mut self.stage1,
+        )
+    }
+}
+
+/// Thins a cloud to one point per cube of side `cell` (the first in order).
+pub fn thin(cloud: &[SurfacePoint], cell: f32) -> Vec<SurfacePoint> {
+    let mut seen: HashMap<(i32, i32, i32), ()> = HashMap::new();
+    let mut out = Vec::new();
+    for p in cloud {
+        let k = (
+            (p.p.x / cell).floor() as i32,
+            (p.p.y / cell).floor() as i32,
+            (p.p.z / cell).floor() as i32,
+        );
+        if seen.insert(k, ()).is_none() {
+            out.push(*p);
+        }
+    }
+    out
+}
+
+/// Γ with features from views `views` of `scene` (noise on, seed `seed`):
+/// capture, back-project, segment, merge (⊎), then features; thinned to
+/// `thin_cell` (0 keeps all).
+pub fn object_cloud(
+    scene: &Scene,
+    views: &[usize],
+    seed: u64,
+    thin_cell: f32,
+) -> Result<Vec<SurfacePoint>, String> {
+    let mut crop = Aabb::EMPTY;
+    for o in &scene.objects {
+        let b = o.world_aabb();
+        crop.extend(&b.min);
+        crop.extend(&b.max);
+    }
+    if crop.is_empty() {
+        return Ok(Vec::new());
+    }
+    let table_z = scene.table.map(|t| t.height).unwrap_or(crop.min.z);
+    let crop = Aabb::from_corners(
+        Vec3::new(crop.min.x - 0.08, crop.min.y - 0.08, table_z - 0.03),
+        Vec3::new(crop.max.x + 0.08, crop.max.y + 0.08, crop.max.z + 0.08),
+    );
+    let pcfg = PerceptionConfig {
+        backproject: BackprojectConfig::default(),
+        segment: SegmentConfig::new(crop),
+    };
+    let cap = 400_000;
+    let mut cloud_buf = vec![CloudPoint::EMPTY; cap];
+    let mut hash = vec![0u32; (2 * cap).next_power_of_two()];
+    let mut cloud = ObjectCloud::new(&mut cloud_buf, &mut hash, ObjectCloud::DEFAULT_VOXEL)
+        .map_err(|e| e.to_string())?;
+    for (i, &v) in views.iter().enumerate() {
+        let f = capture_view(scene, v, seed.wrapping_add(v as u64), true)
+            .map_err(|e: CaptureError| e.to_string())?;
+        let frame = f.frame().map_err(|e| e.to_string())?;
+        let n = frame.image.width() as usize * frame.image.height() as usize;
+        let mut scan_buf = vec![Vec3::zeros(); n];
+        let mut scan = Scan::new(&mut scan_buf);
+        let mut labels = vec![Label::NoReturn; n];
+        let mut rng = Prng::derive(seed, &[0x4741_4d4d, i as u64]);
+        integrate_frame(
+            &frame,
+            ViewId(v as u16),
+            &pcfg,
+            None,
+            &mut rng,
+            &mut scan,
+            &mut labels,
+            &mut cloud,
+        )
+        .map_err(|e| e.to_string())?;
+    }
+    let fcfg = FeatureConfig::default();
+    let n = cloud.len();
+    let mut starts = vec![0u32; SpatialIndex::starts_len_for(n)];
+    let mut entries = vec![IndexEntry::default(); n.max(1)];
+    let idx =
+        build_feature_index(&cloud, &fcfg, &mut starts, &mut entries).map_err(|e| e.to_string())?;
+    let mut feats = vec![SurfacePoint::flat(Vec3::zeros(), Vec3::z()); n];
+    compute_features(&cloud, &idx, &fcfg, &mut feats).map_err(|e| e.to_string())?;
+    Ok(if thin_cell > 0.0 {
+        thin(&feats, thin_cell)
+    } else {
+        feats
+    })
+}
+
+/// The planner used on scenes: default parameters with the scene's table.
+pub fn scene_planner(scene: &Scene) -> Planner {
+    Planner::new(PlannerConfig {
+        table: scene.table.map(|t| Plane {
+            normal: Vec3::z(),
+            offset: t.height,
+        }),
+        ..PlannerConfig::default()
+    })
+}
+
+/// One planning run over several grasp types.
+pub struct GraspRun {
+    /// Ranked candidates of every type, best first, with their type.
+    pub ranked: Vec<(GraspType, Candidate)>,
+    /// Per-type planner statistics.
+    pub stats: Vec<(GraspType, PlanStats)>,
+    /// The best grasp's contacts, τ and F_τ.
+    pub chosen: Option<(GraspType, GraspPlan)>,
+}
+
+/// Plans each type in `types` on `cloud` with up to `capacity` candidates per
+/// type, merges the rankings by score, and describes the best.
+pub fn plan(
+    planner: &Planner,
+    cloud: &[SurfacePoint],
+    types: &[GraspType],
+    capacity: usize,
+    seed: u64,
+) -> Result<GraspRun, String> {
+    let mut ranked = Vec::new();
+    let mut stats = Vec::new();
+    let mut models = Vec::new();
+    for &t in types {
+        let m = builtin_model(t)?;
+        let mut b = PlannerBuffers::new(cloud.len(), planner.cfg.query_samples, 10 * capacity);
+        let mut ws = b.workspace();
+        let mut out = vec![Candidate::ZERO; capacity];
+        let mut rng = Prng::derive(seed, &[0x4752_5350, t as u64]);
+        let s = planner
+            .plan(&m, cloud, &mut ws, &mut out, &mut rng)
+            .map_err(|e| e.to_string())?;
+        ranked.extend(out[..s.candidates].iter().map(|c| (t, *c)));
+        stats.push((t, s));
+        models.push((t, m));
+    }
+    ranked.sort_by(|a, b| {
+        b.1.score
+            .total_cmp(&a.1.score)
+            .then(a.0.cmp(&b.0))
+            .then(a.1.origin.cmp(&b.1.origin))
+    });
+    let chosen = match ranked.first() {
+        None => None,
+        Some((t, c)) => {
+            let m = &models.iter().find(|(mt, _)| mt == t).ok_or("model")?.1;
+            Some((
+                *t,
+                planner
+                    .describe(m, cloud, c, &ContactConfig::default())
+                    .map_err(|e| e.to_string())?,
+            ))
+        }
+    };
+    Ok(GraspRun {
+        ranked,
+        stats,
+        chosen,
+    })
+}
+
+/// Judges a grasp plan against the scene's first object and its table.
+pub fn judge_plan(scene: &Scene, plan: &GraspPlan) -> Option<Judgement> {
+    let obj = scene.objects.first()?;
+    let world = JudgeWorld {
+        object: obj.mesh.as_ref(),
+        world_from_object: *obj.pose(),
+        mass: obj.mass_kg,
+        com: obj.pose() * Point3::from(obj.com.coords),
+        table_z: scene.table.map(|t| t.height),
+    };
+    let planned: Vec<_> = plan.finger_normals.iter().map(|p| p.link).collect();
+    Some(Judge::default().judge(&plan.trajectory, &world, &planned))
+}

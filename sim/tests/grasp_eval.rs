@@ -1,0 +1,42 @@
+//! The judge on the planner's top grasp with the full cloud (all 34 views) of
+//! each of the paper's 14 objects.
+use gazegrasp_core::grasp::GraspType;
+use gazegrasp_sim::grasp_plan::{judge_plan, object_cloud, plan, scene_planner};
+use gazegrasp_sim::judge::Verdict;
+use gazegrasp_sim::objects::BUILTIN_OBJECTS;
+use gazegrasp_sim::scene::object_scene;
+
+fn evaluate(name: &str) -> (String, String, usize, usize) {
+    let obj = BUILTIN_OBJECTS.iter().find(|o| o.name == name).unwrap();
+    let scene = object_scene(obj);
+    let views: Vec<usize> = (0..34).collect();
+    let cloud = object_cloud(&scene, &views, 1, 0.003).unwrap();
+    let planner = scene_planner(&scene);
+    let run = plan(&planner, &cloud, &GraspType::ALL, 300, 1).unwrap();
+    match &run.chosen {
+        None => ("no_grasp".into(), "no grasp".into(), cloud.len(), 0),
+        Some((t, p)) => {
+            let j = judge_plan(&scene, p).unwrap();
+            (
+                j.verdict.name().into(),
+                format!("{} {}", t.name(), j.reason),
+                cloud.len(),
+                run.ranked.len(),
+            )
+        }
+    }
+}
+
+#[test]
+#[ignore = "slow: 14 objects x 34 views; run with --release -- --ignored --nocapture"]
+fn full_cloud_table() {
+    let mut ok = 0;
+    for o in BUILTIN_OBJECTS.iter() {
+        let (v, r, n, c) = evaluate(o.name);
+        println!("| {} | {} | {} | {} | {} |", o.name, n, c, v, r);
+        if v == Verdict::Success.name() {
+            ok += 1;
+        }
+    }
+    println!("success {ok}/14");
+}
