@@ -33,6 +33,7 @@
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod analytic;
 pub mod arm;
 pub mod camera;
 pub mod camera_device;
