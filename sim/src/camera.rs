@@ -170,6 +170,23 @@ pub fn quantise_depth(z: f32, coeff: f32) -> f32 {
     if w > 0.0 { 1.0 / w } else { z }
 }
 
+/// Two independent standard normal draws from one Box–Muller step, in `f32`
+/// (the uniform has 24 bits, so draws are cut off at ±5.8σ).
+fn normal_pair(rng: &mut Prng) -> (f32, f32) {
+    let u1 = 1.0 - rng.next_f32(); // (0, 1]: the logarithm is finite
+    let u2 = rng.next_f32();
+    let r = (-2.0 * u1.ln()).sqrt();
+    let (s, c) = (core::f32::consts::TAU * u2).sin_cos();
+    (r * c, r * s)
+}
+
+/// One standard normal draw (the first of a Box–Muller pair).
+fn normal_one(rng: &mut Prng) -> f32 {
+    let u1 = 1.0 - rng.next_f32();
+    let u2 = rng.next_f32();
+    (-2.0 * u1.ln()).sqrt() * (core::f32::consts::TAU * u2).cos()
+}
+
 /// One rendered frame: depth in the core's format, optional labels, and the
 /// camera it came from.
 #[derive(Clone, Debug, PartialEq)]
@@ -323,9 +340,14 @@ impl Carmine {
                     if noise.lateral {
                         let theta = m.map_or(0.0, |x| x.1);
                         let s = lateral_sigma_px(theta) * lateral_scale;
-                        let du = rng.gaussian(0.0, s);
-                        let dv = rng.gaussian(0.0, s);
-                        m = self.measure(scene, world_from_camera, &origin, uf + du, vf + dv);
+                        let (du, dv) = normal_pair(&mut rng);
+                        m = self.measure(
+                            scene,
+                            world_from_camera,
+                            &origin,
+                            uf + du * s,
+                            vf + dv * s,
+                        );
                     }
                     let Some((mut z, theta, label)) = m else {
                         continue;
@@ -334,7 +356,7 @@ impl Carmine {
                         continue;
                     }
                     if noise.axial {
-                        z += rng.gaussian(0.0, axial_sigma_m(z, theta));
+                        z += axial_sigma_m(z, theta) * normal_one(&mut rng);
                     }
                     if noise.quantisation {
                         z = quantise_depth(z, noise.quant_coeff);

@@ -32,3 +32,47 @@ pub fn run(_a: &ScenesArgs) -> Result<()> {
     );
     Ok(())
 }
+
+/// Renders view `view` of Ξ of a simulated scene (a built-in name or a scene
+/// file) for `gazegrasp scan`: the intrinsics, the camera pose and the depth
+/// image (100 µm units). `noise` switches the Carmine noise model.
+pub fn render_sim_scan(
+    scene: &str,
+    view: usize,
+    seed: u64,
+    noise: bool,
+) -> Result<(
+    gazegrasp_core::camera::Intrinsics,
+    gazegrasp_core::math::Pose,
+    Vec<u16>,
+)> {
+    use anyhow::anyhow;
+    let s = gazegrasp_sim::capture::load_scene(scene).map_err(|e| anyhow!("{e}"))?;
+    let f =
+        gazegrasp_sim::capture::capture_view(&s, view, seed, noise).map_err(|e| anyhow!("{e}"))?;
+    Ok((f.intrinsics, f.world_from_camera, f.depth))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sim_scan_renders_views_and_rejects_bad_ones() {
+        let (k, pose, depth) = render_sim_scan("coke", 3, 1, false).unwrap();
+        assert_eq!(depth.len(), k.pixel_count());
+        assert_eq!(
+            pose,
+            *gazegrasp_core::views::ViewSet::standard().get(3).unwrap()
+        );
+        assert!(depth.iter().filter(|&&d| d != 0).count() > 100_000);
+        let e = render_sim_scan("coke", 34, 1, false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("view 34"), "{e}");
+        let e = render_sim_scan("teapot", 0, 1, false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown scene"), "{e}");
+    }
+}
