@@ -17,6 +17,7 @@
 //! - [`controller`]: the phase state machine of Algorithm 5 (sans-IO).
 //! - [`console`]: the operator's line protocol, parsed and answered without a heap.
 //! - [`depth`]: depth images in 100 µm units, as the Carmine delivers them.
+//! - [`octree`]: the occupancy octree Λ (OctoMap-compatible), its integrators and `.bt` I/O.
 //! - [`surface`]: surface points of the object cloud Γ (position, normal, k1, k2).
 //! - [`grasp`]: the one-shot dexterous grasp planner (findGrasp(Γ, G)): learning
 //!   from one demonstration, query densities, annealing, contacts C.
@@ -41,6 +42,7 @@ pub mod grasp;
 pub mod hand;
 pub mod math;
 pub mod nbv;
+pub mod octree;
 pub mod perception;
 pub mod rng;
 pub mod surface;

@@ -18,6 +18,10 @@ struct Cli {
 enum Command {
     /// Record a grasp demonstration on its training object (.ggd file).
     Demo(cmd::demo::DemoArgs),
+    /// Render a built-in scene into a scan directory (depth.png, camera.json, points.ply).
+    Scan(cmd::scan::ScanArgs),
+    /// Integrate scan directories into an occupancy octree and write it as OctoMap .bt.
+    Map(cmd::map::MapArgs),
     /// List the built-in scenes (the paper's 14 objects) with their sizes.
     Scenes(cmd::scenes::ScenesArgs),
     /// Render views of Ξ of a simulated scene and write the object cloud Γ (PLY).
@@ -31,6 +35,8 @@ enum Command {
 
 #[derive(Subcommand, Debug)]
 enum BenchWhat {
+    /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
+    Map(cmd::bench::BenchMapArgs),
     /// Back-projection, segmentation, merge and features for one 640×480 frame.
     Perception {
         /// Repetitions (the median is reported).
@@ -52,9 +58,12 @@ fn main() -> std::process::ExitCode {
         }
         Some(c) => match c {
             Command::Demo(a) => cmd::demo::run(&a),
+            Command::Scan(a) => cmd::scan::run(&a),
+            Command::Map(a) => cmd::map::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Bench { what } => match what {
+                BenchWhat::Map(a) => cmd::bench::run_map(&a),
                 BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
             },
         },
