@@ -22,7 +22,7 @@ use gazegrasp_core::camera::{Distortion, Intrinsics};
 use gazegrasp_core::depth::{DEPTH_UNIT_M, DepthFrame, DepthImage};
 use gazegrasp_core::math::{Mat3, Pose, Rot3, Vec3};
 use gazegrasp_core::octree::pixel_point;
-use gazegrasp_sim::analytic::{AnalyticScene, SCENES};
+use gazegrasp_sim::analytic::AnalyticScene;
 use serde::{Deserialize, Serialize};
 
 /// Arguments of `gazegrasp scan`.
@@ -31,13 +31,20 @@ pub struct ScanArgs {
     /// Output directory (created if missing).
     #[arg(long)]
     pub out: PathBuf,
-    /// Built-in scene to render.
+    /// Scene to render: the analytic `box-on-table`, a built-in simulated
+    /// scene (`gazegrasp scenes` lists them) or a scene file (*.toml).
     #[arg(long, default_value = "box-on-table")]
     pub scene: String,
-    /// Seed (the analytic scenes are exact and do not draw random numbers;
-    /// it is recorded in camera.json for the simulated scenes to come).
+    /// Seed of the simulated camera's noise (the analytic scene is exact and
+    /// draws no random numbers); recorded in camera.json.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// View of Ξ to render, for simulated scenes (default 0, head(Ξ)).
+    #[arg(long)]
+    pub view: Option<usize>,
+    /// Carmine noise model, for simulated scenes (default on).
+    #[arg(long, value_enum)]
+    pub noise: Option<crate::cmd::cloud::Noise>,
 }
 
 /// Lens distortion as stored in camera.json.
@@ -300,16 +307,27 @@ pub fn write_ply(path: &Path, origin: &Vec3, pts: &[Vec3]) -> Result<()> {
 
 /// Renders `scene` and writes the scan directory.
 pub fn run(a: &ScanArgs) -> Result<()> {
-    let scene = AnalyticScene::by_name(&a.scene).ok_or_else(|| {
-        anyhow!(
-            "unknown scene {:?}; built-in scenes: {}",
-            a.scene,
-            SCENES.join(", ")
-        )
-    })?;
-    let (k, pose) = AnalyticScene::box_on_table_view();
-    let mut depth = vec![0u16; k.pixel_count()];
-    scene.render(&k, &pose, &mut depth);
+    use crate::cmd::cloud::Noise;
+    let (k, pose, depth) = if let Some(scene) = AnalyticScene::by_name(&a.scene) {
+        if a.view.is_some() || a.noise == Some(Noise::On) {
+            bail!(
+                "scene {:?} is analytic: exact, with one fixed view (--view and --noise on \
+                 apply to simulated scenes)",
+                a.scene
+            );
+        }
+        let (k, pose) = AnalyticScene::box_on_table_view();
+        let mut depth = vec![0u16; k.pixel_count()];
+        scene.render(&k, &pose, &mut depth);
+        (k, pose, depth)
+    } else {
+        crate::cmd::scenes::render_sim_scan(
+            &a.scene,
+            a.view.unwrap_or(0),
+            a.seed,
+            a.noise != Some(Noise::Off),
+        )?
+    };
     fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
     let mut cam = CameraJson::new(&k, &pose);
     cam.scene = Some(a.scene.clone());

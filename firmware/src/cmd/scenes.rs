@@ -1,7 +1,9 @@
 //! `gazegrasp scenes`: lists the built-in scenes — the paper's 14 test objects,
-//! each resting alone at the workspace centre — with their sizes and masses.
+//! each resting alone at the workspace centre, with their sizes and masses,
+//! and the analytic scenes of `sim::analytic`.
 
 use anyhow::Result;
+use gazegrasp_sim::analytic::SCENES;
 use gazegrasp_sim::objects::BUILTIN_OBJECTS;
 
 /// Arguments of `gazegrasp scenes`.
@@ -26,6 +28,11 @@ pub fn run(_a: &ScenesArgs) -> Result<()> {
             o.description
         );
     }
+    for name in SCENES {
+        println!(
+            "{name:<12} analytic, exact (no noise), one fixed view: the octree benchmark scene"
+        );
+    }
     println!(
         "\nScene files (*.toml, sim/src/scene_file.rs) place OBJ/STL meshes or built-ins on the table; \
          e.g. sim/scenes/sample.toml."
@@ -47,7 +54,11 @@ pub fn render_sim_scan(
     Vec<u16>,
 )> {
     use anyhow::anyhow;
-    let s = gazegrasp_sim::capture::load_scene(scene).map_err(|e| anyhow!("{e}"))?;
+    use gazegrasp_sim::capture::CaptureError;
+    let s = gazegrasp_sim::capture::load_scene(scene).map_err(|e| match e {
+        CaptureError::UnknownScene(_) => anyhow!("{e}; analytic scenes: {}", SCENES.join(", ")),
+        e => anyhow!("{e}"),
+    })?;
     let f =
         gazegrasp_sim::capture::capture_view(&s, view, seed, noise).map_err(|e| anyhow!("{e}"))?;
     Ok((f.intrinsics, f.world_from_camera, f.depth))
