@@ -86,4 +86,36 @@ mod tests {
             .to_string();
         assert!(e.contains("unknown scene"), "{e}");
     }
+
+    #[test]
+    fn scan_writes_view_k_of_a_simulated_scene() {
+        use crate::cmd::cloud::Noise;
+        use crate::cmd::scan::{ScanArgs, ScanDir, run};
+        let out = std::env::temp_dir().join(format!("gazegrasp-simscan-{}", std::process::id()));
+        let args = ScanArgs {
+            out: out.clone(),
+            scene: "mug1".into(),
+            seed: 5,
+            view: Some(7),
+            noise: Some(Noise::On),
+        };
+        run(&args).unwrap();
+        let dir = ScanDir::load(&out).unwrap();
+        let frame = dir.frame().unwrap();
+        let want = *gazegrasp_core::views::ViewSet::standard().get(7).unwrap();
+        let got = frame.world_from_camera;
+        assert!((got.translation.vector - want.translation.vector).norm() < 1e-5);
+        // The written image is the rendered frame, bit for bit.
+        let (_, _, depth) = render_sim_scan("mug1", 7, 5, true).unwrap();
+        assert_eq!(frame.image.data(), &depth[..]);
+        // The analytic scene has no views or noise.
+        let bad = ScanArgs {
+            scene: "box-on-table".into(),
+            view: Some(1),
+            noise: None,
+            ..args
+        };
+        assert!(run(&bad).unwrap_err().to_string().contains("analytic"));
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }
