@@ -33,14 +33,28 @@ use super::spatial::{IndexEntry, IndexError, SpatialIndex};
 use crate::math::Vec3;
 use crate::surface::{SurfacePoint, any_perpendicular};
 
+/// Neighbours are gathered in a ball this much larger than the radius; the
+/// quadric then uses those within the radius *along the tangent plane*. A ball
+/// of exactly the radius would, on a curved noisy surface, admit boundary
+/// points preferentially when their noise pulls them toward the tangent plane,
+/// flattening the fit (a curvature bias of about −10% at Carmine noise).
+const GATHER: f32 = 1.25;
+
+/// Most neighbours in the normal's (robust) PCA.
+const NORMAL_POINTS: usize = 64;
+
 /// Most neighbours gathered per point (the stack buffer holds twice this).
 pub const MAX_FIT_POINTS: usize = 256;
 
 /// Parameters of the feature estimator.
 #[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct FeatureConfig {
-    /// Neighbourhood radius (m).
+    /// Neighbourhood radius of the curvature fit (m).
     pub radius: f32,
+    /// Neighbourhood radius of the normal's PCA (m), at most `radius`. A
+    /// smaller one blends less across creases but averages less noise; at the
+    /// simulated Carmine's noise 1.5 cm gives the lower mean error.
+    pub normal_radius: f32,
     /// Neighbours are decimated evenly to between this and twice this many
     /// (≤ [`MAX_FIT_POINTS`]) for the fits.
     pub max_fit_points: u16,
@@ -68,7 +82,8 @@ impl Default for FeatureConfig {
     fn default() -> Self {
         FeatureConfig {
             radius: 0.015,
-            max_fit_points: 64,
+            normal_radius: 0.015,
+            max_fit_points: 128,
             min_points: 12,
             same_side_cos: 0.0,
             robust_iterations: 3,
@@ -137,6 +152,8 @@ pub fn compute_features(
         && cfg.same_side_cos.is_finite()
         && cfg.robust_scale.is_finite()
         && cfg.robust_scale > 0.0
+        && cfg.normal_radius > 0.0
+        && cfg.normal_radius <= cfg.radius
         && cfg.max_fit_points >= 6
         && cfg.max_fit_points as usize <= MAX_FIT_POINTS;
     if !ok {
@@ -171,7 +188,7 @@ pub fn compute_features(
         let mut seen = 0u32;
         let mut mask = 0u32; // stride − 1, stride a power of two
         let mut bad_index = false;
-        index.for_each_within(&pi, cfg.radius, |j, pj, _| {
+        index.for_each_within(&pi, cfg.radius * GATHER, |j, pj, _| {
             let take = seen & mask == 0;
             seen += 1;
             if !take {
@@ -276,20 +293,24 @@ fn estimate(
     if m < 3 {
         return (SurfacePoint::flat(*pi, *vi), true);
     }
-    // Plane by PCA, then robust reweighting.
+    // Plane by PCA, then robust reweighting, on the neighbours within the
+    // normal radius, evenly subsampled to at most NORMAL_POINTS (the normal
+    // needs far fewer than the quadric).
+    let nr2 = cfg.normal_radius * cfg.normal_radius;
+    let near = || d.iter().filter(move |x| x.norm_squared() <= nr2);
+    let step = near().count().div_ceil(NORMAL_POINTS).max(1);
     let mut mom = Moments::default();
-    for x in d {
+    for x in near().step_by(step) {
         mom.add(x);
     }
     let Some(mut n) = smallest_eigvec3(&mom.covariance(), None, 2) else {
         return (SurfacePoint::flat(*pi, *vi), true);
     };
-    w.fill(1.0);
     let inv_s2 = 1.0 / (cfg.robust_scale * cfg.robust_scale);
     for _ in 0..cfg.robust_iterations {
         let c = mom.mean();
         let mut wm = WeightedMoments::default();
-        for (x, wk) in d.iter().zip(w.iter_mut()) {
+        for (x, wk) in near().step_by(step).zip(w.iter_mut()) {
             let r = (x - c).dot(&n);
             let u = 1.0 - r * r * inv_s2;
             *wk = if u > 0.0 { u * u } else { 0.0 };
@@ -310,11 +331,10 @@ fn estimate(
     if n.dot(vi) < 0.0 {
         n = -n;
     }
-    let used = w.iter().filter(|&&x| x > 0.0).count();
-    if used < cfg.min_points.max(6) as usize {
+    if m < cfg.min_points.max(6) as usize {
         return (SurfacePoint::flat(*pi, n), true);
     }
-    match fit_quadric(d, w, pi, &n, cfg) {
+    match fit_quadric(d, pi, &n, cfg) {
         Some(sp) => (sp, false),
         None => (SurfacePoint::flat(*pi, n), true),
     }
@@ -350,13 +370,7 @@ impl WeightedMoments {
     }
 }
 
-fn fit_quadric(
-    d: &[Vec3],
-    w: &[f32],
-    pi: &Vec3,
-    n: &Vec3,
-    cfg: &FeatureConfig,
-) -> Option<SurfacePoint> {
+fn fit_quadric(d: &[Vec3], pi: &Vec3, n: &Vec3, cfg: &FeatureConfig) -> Option<SurfacePoint> {
     let inv_r = 1.0 / cfg.radius;
     // Orthonormal tangent frame (t1, t2, n); the quadric fit does not depend
     // on the choice of t1.
@@ -369,14 +383,14 @@ fn fit_quadric(
     let mut mo = [0.0f32; 15];
     let mut rh = [0.0f32; 6];
     let mut used = 0u32;
-    for (x, &wk) in d.iter().zip(w) {
-        if wk <= 0.0 {
-            continue;
-        }
-        used += 1;
+    for x in d {
         let u = x.dot(&t1) * inv_r;
         let v = x.dot(&t2) * inv_r;
         let z = x.dot(n) * inv_r;
+        if u * u + v * v > 1.0 || z.abs() > 1.0 {
+            continue;
+        }
+        used += 1;
         let uu = u * u;
         let uv = u * v;
         let vv = v * v;

@@ -95,7 +95,8 @@ pub struct FrameReport {
 }
 
 /// `Γ ← Γ ⊎ segmented(γ)` for one frame seen from view `view`: back-projects
-/// into `scan`, segments into `labels` (drawing RANSAC samples from `rng`) and
+/// into `scan`, segments into `labels` (drawing RANSAC samples from `rng`;
+/// `scratch` of [`SegmentConfig::scratch_len`] values, 38 400 at 640×480) and
 /// merges the object points into `cloud`. A rejected frame or a failed
 /// segmentation leaves `cloud` untouched; running out of capacity returns
 /// [`CloudError::Full`] with the cloud valid and holding what fitted.
@@ -108,10 +109,11 @@ pub fn integrate_frame(
     rng: &mut Prng,
     scan: &mut Scan<'_>,
     labels: &mut [Label],
+    scratch: &mut [f32],
     cloud: &mut ObjectCloud<'_>,
 ) -> Result<FrameReport, PerceptionError> {
     let scan_points = scan.backproject(frame, &cfg.backproject, rays)?;
-    let segmentation = segment(scan, &cfg.segment, rng, labels)?;
+    let segmentation = segment(scan, &cfg.segment, rng, labels, scratch)?;
     let merge = cloud.merge_scan(scan, labels, view)?;
     Ok(FrameReport {
         scan_points,

@@ -20,7 +20,11 @@
 //!    object's walls, which a single height threshold would cut off (5 mm of a
 //!    10 cm wall is already 5% of its points). Both margins are the larger of a
 //!    fixed floor and a multiple of the table inliers' RMS distance, so they
-//!    follow the sensor's noise at the view's range.
+//!    follow the sensor's noise at the view's range. Surfaces only a couple of
+//!    millimetres above the table (a pan's floor, a cup's inner bottom) are
+//!    inside the per-pixel noise but not on average: slots whose block of
+//!    `block × block` low points has a mean height clearly above the table
+//!    also become growth candidates.
 //!
 //! The result is a per-slot [`Label`] array aligned with the scan's grid.
 
@@ -101,6 +105,13 @@ impl Plane {
 pub enum SegmentError {
     /// A configuration value is out of range or not finite.
     BadConfig,
+    /// The scratch buffer is shorter than [`SegmentConfig::scratch_len`].
+    ScratchTooSmall {
+        /// Values needed.
+        needed: usize,
+        /// Values available.
+        capacity: usize,
+    },
     /// The label buffer is shorter than the scan.
     LabelsTooSmall {
         /// Slots the scan has.
@@ -121,6 +132,10 @@ impl core::fmt::Display for SegmentError {
             SegmentError::LabelsTooSmall { needed, capacity } => write!(
                 f,
                 "label buffer holds {capacity} slots, the scan has {needed}"
+            ),
+            SegmentError::ScratchTooSmall { needed, capacity } => write!(
+                f,
+                "segmentation scratch holds {capacity} values, the scan needs {needed}"
             ),
             SegmentError::TooFewPoints => {
                 f.write_str("too few points inside the crop box to find the table")
@@ -169,6 +184,15 @@ pub struct SegmentConfig {
     pub grow_step: f32,
     /// Most forward+backward growth sweeps.
     pub grow_passes: u8,
+    /// Side (grid slots) of the blocks whose mean height flags thin raised
+    /// surfaces (0 disables; see [`SegmentConfig::scratch_len`]).
+    pub block: u8,
+    /// A slot also becomes a growth candidate when the mean height of the
+    /// low points (below the object margin) of its block exceeds this (m)…
+    pub smooth_margin: f32,
+    /// …or this many times the block mean's noise (table RMS / block side),
+    /// if more.
+    pub smooth_sigmas: f32,
 }
 
 impl SegmentConfig {
@@ -189,8 +213,21 @@ impl SegmentConfig {
             grow_margin: 0.001,
             grow_sigmas: 1.0,
             grow_step: 0.006,
-            grow_passes: 6,
+            grow_passes: 8,
+            block: 4,
+            smooth_margin: 0.001,
+            smooth_sigmas: 2.5,
         }
+    }
+
+    /// Length of the `f32` scratch [`classify`] needs for a scan grid of
+    /// `cols × rows` slots (two values per block).
+    pub fn scratch_len(&self, cols: u16, rows: u16) -> usize {
+        if self.block == 0 {
+            return 0;
+        }
+        let b = self.block as usize;
+        2 * (cols as usize).div_ceil(b) * (rows as usize).div_ceil(b)
     }
 
     fn validate(&self) -> Result<(), SegmentError> {
@@ -203,6 +240,8 @@ impl SegmentConfig {
             && self.grow_margin.is_finite()
             && self.margin_sigmas.is_finite()
             && self.grow_sigmas.is_finite()
+            && self.smooth_margin.is_finite()
+            && self.smooth_sigmas.is_finite()
             && self.grow_step.is_finite();
         let ok = finite
             && !self.crop.is_empty()
@@ -428,6 +467,7 @@ pub fn classify(
     cfg: &SegmentConfig,
     table: &TablePlane,
     labels: &mut [Label],
+    scratch: &mut [f32],
 ) -> Result<Segmentation, SegmentError> {
     cfg.validate()?;
     let n = scan.len();
@@ -435,6 +475,13 @@ pub fn classify(
         return Err(SegmentError::LabelsTooSmall {
             needed: n,
             capacity: labels.len(),
+        });
+    }
+    let need = cfg.scratch_len(scan.cols(), scan.rows());
+    if scratch.len() < need {
+        return Err(SegmentError::ScratchTooSmall {
+            needed: need,
+            capacity: scratch.len(),
         });
     }
     if !is_finite3(&table.plane.normal) || !table.plane.offset.is_finite() {
@@ -452,13 +499,24 @@ pub fn classify(
     let grow_margin = cfg.grow_margin.max(cfg.grow_sigmas * rms).min(margin);
     let mut object = 0usize;
     let mut undecided = 0usize;
-    for (l, p) in labels.iter_mut().zip(pts) {
+    let cols = scan.cols() as usize;
+    let bsz = cfg.block.max(1) as usize;
+    let bcols = cols.div_ceil(bsz);
+    let (bsum, bcnt) = scratch[..need].split_at_mut(need / 2);
+    bsum.fill(0.0);
+    bcnt.fill(0.0);
+    for (i, (l, p)) in labels.iter_mut().zip(pts).enumerate() {
         *l = if !is_valid(p) {
             Label::NoReturn
         } else if !crop.contains(p) {
             Label::Outside
         } else {
             let h = plane.height(p);
+            if need > 0 && h.abs() <= margin {
+                let b = (i / cols / bsz) * bcols + (i % cols) / bsz;
+                bsum[b] += h;
+                bcnt[b] += 1.0;
+            }
             if h > margin {
                 object += 1;
                 Label::Object
@@ -471,9 +529,53 @@ pub fn classify(
         };
     }
     let labels = &mut labels[..n];
+    // Thin raised surfaces (a pan's floor 2 mm above the table) sit inside
+    // the table's noise pixel by pixel but not on average: slots whose block
+    // mean is clearly above the table become growth candidates too.
+    if need > 0 {
+        let thr = cfg
+            .smooth_margin
+            .max(cfg.smooth_sigmas * rms / bsz as f32)
+            .min(margin);
+        let floor = -3.0 * rms.max(0.0005);
+        let brows = scan.rows() as usize;
+        let raised = |bx: usize, by: usize| -> bool {
+            let b = by * bcols + bx;
+            let c = bcnt[b];
+            c >= 4.0 && bsum[b] / c > thr
+        };
+        for (i, (l, p)) in labels.iter_mut().zip(pts).enumerate() {
+            if *l != Label::Table {
+                continue;
+            }
+            // The slot's block and the three others of its bilinear footprint,
+            // so slots near a block edge are judged by the side they face.
+            let (c, r) = (i % cols, i / cols);
+            let (bx, by) = (c / bsz, r / bsz);
+            let nx = if (c % bsz) * 2 < bsz {
+                bx.checked_sub(1)
+            } else {
+                Some(bx + 1)
+            }
+            .filter(|&x| x < bcols);
+            let ny = if (r % bsz) * 2 < bsz {
+                by.checked_sub(1)
+            } else {
+                Some(by + 1)
+            }
+            .filter(|&y| y < brows.div_ceil(bsz));
+            let hit = raised(bx, by)
+                || nx.is_some_and(|x| raised(x, by))
+                || ny.is_some_and(|y| raised(bx, y))
+                || nx.zip(ny).is_some_and(|(x, y)| raised(x, y));
+            if hit && plane.height(p) > floor {
+                *l = Label::Undecided;
+                undecided += 1;
+            }
+        }
+    }
     let mut grown = 0usize;
     if undecided > 0 && object > 0 {
-        let cols = scan.cols() as usize;
         let rows = scan.rows() as usize;
         let step = cfg.grow_step * scan.stride() as f32;
         let step2 = step * step;
@@ -567,6 +669,7 @@ pub fn segment(
     cfg: &SegmentConfig,
     rng: &mut Prng,
     labels: &mut [Label],
+    scratch: &mut [f32],
 ) -> Result<Segmentation, SegmentError> {
     if labels.len() < scan.len() {
         return Err(SegmentError::LabelsTooSmall {
@@ -574,6 +677,13 @@ pub fn segment(
             capacity: labels.len(),
         });
     }
+    let need = cfg.scratch_len(scan.cols(), scan.rows());
+    if scratch.len() < need {
+        return Err(SegmentError::ScratchTooSmall {
+            needed: need,
+            capacity: scratch.len(),
+        });
+    }
     let table = fit_table_plane(scan, cfg, rng)?;
-    classify(scan, cfg, &table, labels)
+    classify(scan, cfg, &table, labels, scratch)
 }

@@ -41,6 +41,7 @@ struct Rig {
     truth: Vec<u8>,
     scan: Vec<Vec3>,
     labels: Vec<Label>,
+    scratch: Vec<f32>,
     cloud: Vec<CloudPoint>,
     table: Vec<u32>,
     starts: Vec<u32>,
@@ -58,6 +59,7 @@ impl Rig {
             truth: vec![0; n],
             scan: vec![Vec3::zeros(); n],
             labels: vec![Label::NoReturn; n],
+            scratch: vec![0.0; SegmentConfig::new(crop()).scratch_len(640, 480)],
             cloud: vec![CloudPoint::EMPTY; capacity],
             table: vec![0; (2 * capacity).next_power_of_two()],
             starts: vec![0; SpatialIndex::starts_len_for(capacity)],
@@ -134,6 +136,7 @@ fn run_with(
             &mut rng,
             &mut scan,
             &mut rig.labels,
+            &mut rig.scratch,
             &mut cloud,
         );
         let rep = match rep {
@@ -143,6 +146,7 @@ fn run_with(
                 &cfg.segment,
                 &segment::fit_table_plane(&scan, &cfg.segment, &mut rng.clone()).unwrap(),
                 &mut rig.labels,
+                &mut rig.scratch,
             )
             .unwrap(),
             Err(e) => panic!("{e}"),
@@ -167,17 +171,45 @@ fn angle_deg(a: &Vec3, b: &Vec3) -> f32 {
 
 /// Mean angular error (degrees) of the estimated normals against the nearest
 /// object primitive's true normal, over points within `band` of some object.
+/// On a box, a point within 3 mm (the noise) of two faces may belong to
+/// either: it is scored against the better of them.
 fn mean_normal_error(out: &Outcome, objects: &[Primitive], band: f32) -> (f32, usize) {
     let mut sum = 0.0;
     let mut n = 0;
     for sp in &out.points {
-        let (d, nrm) = objects.iter().map(|o| o.nearest_surface(&sp.p)).fold(
-            (f32::INFINITY, Vec3::z()),
-            |a, b| if b.0 < a.0 { b } else { a },
-        );
-        if d < band {
-            sum += angle_deg(&sp.n, &nrm);
-            n += 1;
+        let mut best: Option<(f32, f32)> = None; // (distance, error)
+        for o in objects {
+            let (d, nrm) = o.nearest_surface(&sp.p);
+            let mut err = angle_deg(&sp.n, &nrm);
+            if let Primitive::Box { pose, half } = o {
+                let l = pose.inverse_transform_point(&sp.p.into()).coords;
+                let nl = pose.inverse_transform_vector(&sp.n);
+                for k in 0..3 {
+                    for sgn in [-1.0f32, 1.0] {
+                        let mut q = l;
+                        q[k] = sgn * half[k];
+                        for j in 0..3 {
+                            if j != k {
+                                q[j] = q[j].clamp(-half[j], half[j]);
+                            }
+                        }
+                        if (q - l).norm() <= d + 0.003 {
+                            let mut f = Vec3::zeros();
+                            f[k] = sgn;
+                            err = err.min(angle_deg(&nl, &f));
+                        }
+                    }
+                }
+            }
+            if best.is_none_or(|b| d < b.0) {
+                best = Some((d, err));
+            }
+        }
+        if let Some((d, err)) = best {
+            if d < band {
+                sum += err;
+                n += 1;
+            }
         }
     }
     (sum / n.max(1) as f32, n)
@@ -465,6 +497,7 @@ fn bad_frames_change_nothing() {
         &mut rng,
         &mut scan,
         &mut rig.labels,
+        &mut rig.scratch,
         &mut cloud,
     )
     .unwrap();
@@ -518,6 +551,7 @@ fn bad_frames_change_nothing() {
             &mut rng,
             &mut scan,
             &mut rig.labels,
+            &mut rig.scratch,
             &mut cloud,
         );
         assert_eq!(e.unwrap_err(), want);

@@ -139,6 +139,7 @@ pub fn measure(runs: usize) -> anyhow::Result<PerceptionBench> {
         Vec3::new(0.25, 0.25, 0.35),
     ));
     let fcfg = FeatureConfig::default();
+    let mut scratch = vec![0.0f32; scfg.scratch_len(k.width, k.height)];
 
     let mut t_bp = Vec::new();
     let mut t_bpu = Vec::new();
@@ -158,7 +159,7 @@ pub fn measure(runs: usize) -> anyhow::Result<PerceptionBench> {
 
         let mut rs = Prng::derive(1, &[run as u64, 1]);
         let t = Instant::now();
-        let seg = segment(&scan, &scfg, &mut rs, &mut labels)?;
+        let seg = segment(&scan, &scfg, &mut rs, &mut labels, &mut scratch)?;
         t_seg.push(ms(t));
         object_points = seg.object;
 
