@@ -16,6 +16,8 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// List the built-in scenes (the paper's 14 objects) with their sizes.
+    Scenes(cmd::scenes::ScenesArgs),
     /// Benchmarks of the core's stages.
     Bench {
         #[command(subcommand)]
@@ -45,6 +47,7 @@ fn main() -> std::process::ExitCode {
             Ok(())
         }
         Some(c) => match c {
+            Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Bench { what } => match what {
                 BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
             },

@@ -1,2 +1,3 @@
 //! One module per subcommand.
 pub mod bench_perception;
+pub mod scenes;
