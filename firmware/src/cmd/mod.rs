@@ -1,4 +1,5 @@
 //! One module per subcommand.
 pub mod bench_perception;
+pub mod cloud;
 pub mod demo;
 pub mod scenes;
