@@ -33,7 +33,10 @@ enum Command {
 enum BenchWhat {
     /// Back-projection, segmentation, merge and features for one 640×480 frame.
     Perception {
-        /// Repetitions (the median is reported).
+        /// Built-in scene to render from head(Ξ), or `analytic`.
+        #[arg(long, default_value = "mug1")]
+        scene: String,
+        /// Repetitions (the median and minimum are reported).
         #[arg(long, default_value_t = 20)]
         runs: usize,
         /// Print JSON instead of a table.
@@ -55,7 +58,9 @@ fn main() -> std::process::ExitCode {
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Bench { what } => match what {
-                BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
+                BenchWhat::Perception { scene, runs, json } => {
+                    cmd::bench_perception::run(&scene, runs, json)
+                }
             },
         },
     };

@@ -3,10 +3,10 @@
 //! the merge into Γ (⊎), the spatial index and the surface features — and
 //! reports the time per stage (median over the repetitions).
 //!
-//! The frame is an analytic mug-like scene (a cylinder with a box handle on the
-//! table, seen from a head-like view at 0.6 m) rendered with Carmine noise by
-//! `core::perception::synthetic`, so the figure does not depend on the
-//! simulator's meshes.
+//! The frame is the built-in `mug1` scene seen from head(Ξ), rendered by the
+//! simulated Carmine with its full noise model (`--scene analytic` uses an
+//! analytic cylinder-with-handle rendered by `core::perception::synthetic`
+//! instead, seen from 0.6 m).
 
 use std::time::Instant;
 
@@ -20,6 +20,9 @@ use gazegrasp_core::perception::{
 };
 use gazegrasp_core::rng::Prng;
 use gazegrasp_core::surface::SurfacePoint;
+use gazegrasp_core::views::ViewSet;
+use gazegrasp_sim::camera::{Carmine, CarmineConfig};
+use gazegrasp_sim::scene::builtin_scene;
 
 /// Per-stage timings (wall-clock milliseconds over the runs) and sizes.
 #[derive(Clone, Debug, serde::Serialize)]
@@ -96,31 +99,51 @@ pub fn mug_scene() -> Vec<Primitive> {
     ]
 }
 
-/// Runs the pipeline `runs` times on one frame and returns the per-stage timings.
-pub fn measure(runs: usize) -> anyhow::Result<PerceptionBench> {
+/// The frame benchmarked: its description, depth and pose.
+fn bench_frame(scene: &str) -> anyhow::Result<(String, Vec<u16>, Pose)> {
+    let k = Intrinsics::CARMINE_1_09;
+    if scene == "analytic" {
+        let dir = Vec3::new(
+            0.7f32.cos() * 0.4f32.cos(),
+            0.7f32.cos() * 0.4f32.sin(),
+            0.7f32.sin(),
+        );
+        let target = Vec3::new(0.0, 0.0, 0.05);
+        let pose = look_at(target + dir * 0.6, target, Vec3::z());
+        let mut depth = vec![0u16; k.pixel_count()];
+        let mut rng = Prng::derive(1, &[0]);
+        render(
+            &mug_scene(),
+            &k,
+            &pose,
+            &SensorModel::CARMINE,
+            &mut rng,
+            &mut depth,
+            &mut [],
+        )
+        .map_err(|e| anyhow::anyhow!("render: {e}"))?;
+        let what = "analytic mug (cylinder r 41 mm, h 95 mm, box handle) at 0.6 m".to_string();
+        return Ok((what, depth, pose));
+    }
+    let s = builtin_scene(scene).ok_or_else(|| anyhow::anyhow!("no built-in scene {scene}"))?;
+    let pose = *ViewSet::standard().head();
+    let f = Carmine::new(CarmineConfig::vga())
+        .and_then(|c| c.render(&s, &pose, 1, 0, false))
+        .map_err(|e| anyhow::anyhow!("render: {e}"))?;
+    Ok((
+        format!("{scene} from head(Ξ), simulated Carmine"),
+        f.depth,
+        pose,
+    ))
+}
+
+/// Runs the pipeline `runs` times on one frame of `scene` (a built-in scene or
+/// `analytic`) and returns the per-stage timings.
+pub fn measure(scene: &str, runs: usize) -> anyhow::Result<PerceptionBench> {
     let runs = runs.max(1);
     let k = Intrinsics::CARMINE_1_09;
     let n = k.pixel_count();
-    let dir = Vec3::new(
-        0.7f32.cos() * 0.4f32.cos(),
-        0.7f32.cos() * 0.4f32.sin(),
-        0.7f32.sin(),
-    );
-    let target = Vec3::new(0.0, 0.0, 0.05);
-    let pose = look_at(target + dir * 0.6, target, Vec3::z());
-    let prims = mug_scene();
-    let mut depth = vec![0u16; n];
-    let mut rng = Prng::derive(1, &[0]);
-    render(
-        &prims,
-        &k,
-        &pose,
-        &SensorModel::CARMINE,
-        &mut rng,
-        &mut depth,
-        &mut [],
-    )
-    .map_err(|e| anyhow::anyhow!("render: {e}"))?;
+    let (what, depth, pose) = bench_frame(scene)?;
     let frame = DepthFrame::new(DepthImage::new(k.width, k.height, &depth)?, k, pose)?;
 
     let mut rays = vec![[0.0f32; 2]; n];
@@ -185,7 +208,7 @@ pub fn measure(runs: usize) -> anyhow::Result<PerceptionBench> {
     let features = stats(&mut t_feat);
     let stages = [backproject, segment, merge, index, features];
     Ok(PerceptionBench {
-        scene: "analytic mug (cylinder r 41 mm, h 95 mm, box handle) at 0.6 m".into(),
+        scene: what,
         runs,
         scan_points,
         object_points,
@@ -205,8 +228,8 @@ pub fn measure(runs: usize) -> anyhow::Result<PerceptionBench> {
 }
 
 /// Prints the benchmark as a table or as JSON.
-pub fn run(runs: usize, json: bool) -> anyhow::Result<()> {
-    let b = measure(runs)?;
+pub fn run(scene: &str, runs: usize, json: bool) -> anyhow::Result<()> {
+    let b = measure(scene, runs)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&b)?);
         return Ok(());

@@ -97,6 +97,11 @@ pub fn run(a: &CloudArgs) -> Result<()> {
     };
     let mut scan_buf = vec![Vec3::zeros(); n];
     let mut labels = vec![Label::NoReturn; n];
+    let mut scratch = vec![
+        0.0f32;
+        pcfg.segment
+            .scratch_len(cfg.intrinsics.width, cfg.intrinsics.height)
+    ];
     let mut cloud_buf = vec![CloudPoint::EMPTY; CLOUD_CAPACITY];
     let mut hash = vec![0u32; 2 * CLOUD_CAPACITY];
     let mut cloud = ObjectCloud::new(&mut cloud_buf, &mut hash, ObjectCloud::DEFAULT_VOXEL)
@@ -117,6 +122,7 @@ pub fn run(a: &CloudArgs) -> Result<()> {
             &mut rng,
             &mut scan,
             &mut labels,
+            &mut scratch,
             &mut cloud,
         )
         .map_err(|e| anyhow!("view {k}: {e}"))?;
