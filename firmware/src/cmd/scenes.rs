@@ -1,7 +1,9 @@
 //! `gazegrasp scenes`: lists the built-in scenes — the paper's 14 test objects,
-//! each resting alone at the workspace centre — with their sizes and masses.
+//! each resting alone at the workspace centre, with their sizes and masses,
+//! and the analytic scenes of `sim::analytic`.
 
 use anyhow::Result;
+use gazegrasp_sim::analytic::SCENES;
 use gazegrasp_sim::objects::BUILTIN_OBJECTS;
 
 /// Arguments of `gazegrasp scenes`.
@@ -26,9 +28,94 @@ pub fn run(_a: &ScenesArgs) -> Result<()> {
             o.description
         );
     }
+    for name in SCENES {
+        println!(
+            "{name:<12} analytic, exact (no noise), one fixed view: the octree benchmark scene"
+        );
+    }
     println!(
         "\nScene files (*.toml, sim/src/scene_file.rs) place OBJ/STL meshes or built-ins on the table; \
          e.g. sim/scenes/sample.toml."
     );
     Ok(())
+}
+
+/// Renders view `view` of Ξ of a simulated scene (a built-in name or a scene
+/// file) for `gazegrasp scan`: the intrinsics, the camera pose and the depth
+/// image (100 µm units). `noise` switches the Carmine noise model.
+pub fn render_sim_scan(
+    scene: &str,
+    view: usize,
+    seed: u64,
+    noise: bool,
+) -> Result<(
+    gazegrasp_core::camera::Intrinsics,
+    gazegrasp_core::math::Pose,
+    Vec<u16>,
+)> {
+    use anyhow::anyhow;
+    use gazegrasp_sim::capture::CaptureError;
+    let s = gazegrasp_sim::capture::load_scene(scene).map_err(|e| match e {
+        CaptureError::UnknownScene(_) => anyhow!("{e}; analytic scenes: {}", SCENES.join(", ")),
+        e => anyhow!("{e}"),
+    })?;
+    let f =
+        gazegrasp_sim::capture::capture_view(&s, view, seed, noise).map_err(|e| anyhow!("{e}"))?;
+    Ok((f.intrinsics, f.world_from_camera, f.depth))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sim_scan_renders_views_and_rejects_bad_ones() {
+        let (k, pose, depth) = render_sim_scan("coke", 3, 1, false).unwrap();
+        assert_eq!(depth.len(), k.pixel_count());
+        assert_eq!(
+            pose,
+            *gazegrasp_core::views::ViewSet::standard().get(3).unwrap()
+        );
+        assert!(depth.iter().filter(|&&d| d != 0).count() > 100_000);
+        let e = render_sim_scan("coke", 34, 1, false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("view 34"), "{e}");
+        let e = render_sim_scan("teapot", 0, 1, false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("unknown scene"), "{e}");
+    }
+
+    #[test]
+    fn scan_writes_view_k_of_a_simulated_scene() {
+        use crate::cmd::cloud::Noise;
+        use crate::cmd::scan::{ScanArgs, ScanDir, run};
+        let out = std::env::temp_dir().join(format!("gazegrasp-simscan-{}", std::process::id()));
+        let args = ScanArgs {
+            out: out.clone(),
+            scene: "mug1".into(),
+            seed: 5,
+            view: Some(7),
+            noise: Some(Noise::On),
+        };
+        run(&args).unwrap();
+        let dir = ScanDir::load(&out).unwrap();
+        let frame = dir.frame().unwrap();
+        let want = *gazegrasp_core::views::ViewSet::standard().get(7).unwrap();
+        let got = frame.world_from_camera;
+        assert!((got.translation.vector - want.translation.vector).norm() < 1e-5);
+        // The written image is the rendered frame, bit for bit.
+        let (_, _, depth) = render_sim_scan("mug1", 7, 5, true).unwrap();
+        assert_eq!(frame.image.data(), &depth[..]);
+        // The analytic scene has no views or noise.
+        let bad = ScanArgs {
+            scene: "box-on-table".into(),
+            view: Some(1),
+            noise: None,
+            ..args
+        };
+        assert!(run(&bad).unwrap_err().to_string().contains("analytic"));
+        let _ = std::fs::remove_dir_all(&out);
+    }
 }
