@@ -123,6 +123,10 @@ pub fn object_cloud(
         let mut scan_buf = vec![Vec3::zeros(); n];
         let mut scan = Scan::new(&mut scan_buf);
         let mut labels = vec![Label::NoReturn; n];
+        let (cols, rows) = pcfg
+            .backproject
+            .grid(frame.image.width(), frame.image.height());
+        let mut scratch = vec![0.0f32; pcfg.segment.scratch_len(cols, rows)];
         let mut rng = Prng::derive(seed, &[0x4741_4d4d, i as u64]);
         integrate_frame(
             &frame,
@@ -132,6 +136,7 @@ pub fn object_cloud(
             &mut rng,
             &mut scan,
             &mut labels,
+            &mut scratch,
             &mut cloud,
         )
         .map_err(|e| e.to_string())?;
