@@ -114,6 +114,8 @@ pub struct ActiveStorage<'s> {
     pub scan: &'s mut [Vec3],
     /// One frame's segmentation labels (as many as `scan`).
     pub labels: &'s mut [Label],
+    /// Segmentation scratch (`SegmentConfig::scratch_len` of the frame grid).
+    pub segment_scratch: &'s mut [f32],
     /// Γ's points (the cloud capacity).
     pub cloud: &'s mut [CloudPoint],
     /// Γ's voxel hash table (a power of two ≥ 2 × cloud).
@@ -149,6 +151,7 @@ pub struct ActiveVision<'s, const K: usize = 96, const C: usize = 24> {
     integrator: ProjectiveIntegrator<&'s mut [u32]>,
     scan: Scan<'s>,
     labels: &'s mut [Label],
+    segment_scratch: &'s mut [f32],
     cloud: ObjectCloud<'s>,
     index_starts: &'s mut [u32],
     index_entries: &'s mut [IndexEntry],
@@ -233,6 +236,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             integrator: ProjectiveIntegrator::new(storage.integrator),
             scan: Scan::new(storage.scan),
             labels: storage.labels,
+            segment_scratch: storage.segment_scratch,
             cloud,
             index_starts: storage.index_starts,
             index_entries: storage.index_entries,
@@ -505,6 +509,7 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
             rng,
             &mut self.scan,
             self.labels,
+            self.segment_scratch,
             &mut self.cloud,
         );
         let object_points = match report {
