@@ -503,6 +503,10 @@ pub fn classify(
     let bsz = cfg.block.max(1) as usize;
     let bcols = cols.div_ceil(bsz);
     let (bsum, bcnt) = scratch[..need].split_at_mut(need / 2);
+    // Block means are winsorised at ±clip, so the few wall-bottom slots of a
+    // block beside an object's base cannot lift it: only a block that is
+    // raised as a whole (a floor) reaches the threshold.
+    let clip = 1.75 * cfg.smooth_margin.max(cfg.smooth_sigmas * rms / bsz as f32);
     bsum.fill(0.0);
     bcnt.fill(0.0);
     for (i, (l, p)) in labels.iter_mut().zip(pts).enumerate() {
@@ -514,7 +518,7 @@ pub fn classify(
             let h = plane.height(p);
             if need > 0 && h.abs() <= margin {
                 let b = (i / cols / bsz) * bcols + (i % cols) / bsz;
-                bsum[b] += h;
+                bsum[b] += h.clamp(-clip, clip);
                 bcnt[b] += 1.0;
             }
             if h > margin {
