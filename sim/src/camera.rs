@@ -170,6 +170,13 @@ pub fn quantise_depth(z: f32, coeff: f32) -> f32 {
     if w > 0.0 { 1.0 / w } else { z }
 }
 
+/// acos of `x` ∈ [0, 1] to within 7·10⁻⁵ rad (Abramowitz and Stegun 4.4.45),
+/// several times faster than `f32::acos`, which dominated the render time.
+fn acos_unit(x: f32) -> f32 {
+    let x = x.clamp(0.0, 1.0);
+    (1.0 - x).sqrt() * (1.570_728_8 + x * (-0.212_114_4 + x * (0.074_261 - 0.018_729_3 * x)))
+}
+
 /// Two independent standard normal draws from one Box–Muller step, in `f32`
 /// (the uniform has 24 bits, so draws are cut off at ±5.8σ).
 fn normal_pair(rng: &mut Prng) -> (f32, f32) {
@@ -302,7 +309,7 @@ impl Carmine {
         let max_t = (self.config.max_range_m * 1.1 + 0.05) * len;
         let hit = scene.cast_ray(origin, &dir, max_t)?;
         let cos = hit.normal.dot(&dir).abs().min(1.0);
-        Some((hit.t / len, cos.acos(), hit.label))
+        Some((hit.t / len, acos_unit(cos), hit.label))
     }
 
     /// Renders one frame of `scene` from `world_from_camera`. The noise of
@@ -456,6 +463,14 @@ mod tests {
         assert!((axial_sigma_m(1.0, t) - (0.0012 + 0.0019 * 0.36 + extra)).abs() < 1e-6);
         assert!((lateral_sigma_px(0.0) - 0.8).abs() < 1e-6);
         assert!(lateral_sigma_px(1.2) > lateral_sigma_px(0.6));
+    }
+
+    #[test]
+    fn fast_acos_is_within_1e_4_rad() {
+        for i in 0..=1000 {
+            let x = i as f32 / 1000.0;
+            assert!((acos_unit(x) - x.acos()).abs() < 1e-4, "x {x}");
+        }
     }
 
     #[test]
