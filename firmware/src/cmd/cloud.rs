@@ -184,18 +184,18 @@ pub fn write_cloud_ply(path: &Path, pts: &[CloudPoint], feats: &[SurfacePoint]) 
 mod tests {
     use super::*;
 
-    #[test]
-    fn cloud_of_a_box_lies_on_the_box_and_bad_views_fail() {
-        let out = std::env::temp_dir().join(format!("gazegrasp-cloud-{}.ply", std::process::id()));
+    /// Runs `cloud` on the toothpaste carton (190 × 45 × 38 mm at the origin)
+    /// and returns, per point of the PLY, its position and normal.
+    fn carton_cloud(noise: Noise, out: &Path) -> Vec<(Vec3, Vec3)> {
         let args = CloudArgs {
             scene: "toothpaste".into(),
             views: vec![0, 20],
             seed: 2,
-            noise: Noise::On,
-            out: out.clone(),
+            noise,
+            out: out.to_path_buf(),
         };
         run(&args).unwrap();
-        let bytes = std::fs::read(&out).unwrap();
+        let bytes = std::fs::read(out).unwrap();
         let text = String::from_utf8_lossy(&bytes);
         let hdr_end = text.find("end_header\n").unwrap() + "end_header\n".len();
         let n: usize = text
@@ -204,38 +204,65 @@ mod tests {
             .unwrap()
             .parse()
             .unwrap();
-        assert!(n > 1000, "only {n} points");
         assert_eq!(bytes.len() - hdr_end, n * 48);
-        // Nearly every point within 1 cm of the 190 × 45 × 38 mm carton (noise
-        // and segmentation margin; lateral noise at the carton's silhouette
-        // makes a few flying pixels, as on the real sensor), and most normals
-        // facing out of it.
-        let (mut outward, mut near) = (0, 0);
-        for r in bytes[hdr_end..].chunks_exact(48) {
-            let f =
-                |i: usize| f32::from_le_bytes([r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]]);
-            let (x, y, z) = (f(0), f(1), f(2));
-            if x.abs() < 0.105 && y.abs() < 0.033 && z > 0.0 && z < 0.048 {
-                near += 1;
-            }
-            let n = Vec3::new(f(3), f(4), f(5));
-            let c = Vec3::new(x, y, z) - Vec3::new(0.0, 0.0, 0.019);
-            if n.dot(&c) > 0.0 {
-                outward += 1;
-            }
-        }
+        bytes[hdr_end..]
+            .chunks_exact(48)
+            .map(|r| {
+                let f = |i: usize| {
+                    f32::from_le_bytes([r[4 * i], r[4 * i + 1], r[4 * i + 2], r[4 * i + 3]])
+                };
+                (Vec3::new(f(0), f(1), f(2)), Vec3::new(f(3), f(4), f(5)))
+            })
+            .collect()
+    }
+
+    /// Within `m` metres of the carton's box.
+    fn near_carton(p: &Vec3, m: f32) -> bool {
+        p.x.abs() < 0.095 + m && p.y.abs() < 0.0225 + m && p.z > -m && p.z < 0.038 + m
+    }
+
+    #[test]
+    fn cloud_of_a_box_lies_on_the_box_and_bad_views_fail() {
+        let out = std::env::temp_dir().join(format!("gazegrasp-cloud-{}.ply", std::process::id()));
+        // Exact depth: Γ on the carton (voxel 1.5 mm). Segmentation keeps some
+        // table points (z = 0) at the carton's foot — about 3% here — so the
+        // bound is 95%, not all. Normals point out of the carton.
+        let exact = carton_cloud(Noise::Off, &out);
+        assert!(exact.len() > 1000, "only {} points", exact.len());
+        let centre = Vec3::new(0.0, 0.0, 0.019);
+        let on = exact.iter().filter(|(p, _)| near_carton(p, 0.002)).count();
         assert!(
-            near as f32 > 0.99 * n as f32,
-            "{near} of {n} points near the carton"
+            on as f32 > 0.95 * exact.len() as f32,
+            "{on} of {} on the carton",
+            exact.len()
         );
+        assert!(exact.iter().all(|(p, _)| near_carton(p, 0.02)));
+        let outward = exact
+            .iter()
+            .filter(|(p, n)| n.dot(&(p - centre)) > 0.0)
+            .count();
         assert!(
-            outward as f32 > 0.95 * n as f32,
-            "{outward} of {n} normals outward"
+            outward as f32 > 0.95 * exact.len() as f32,
+            "{outward} of {} outward",
+            exact.len()
+        );
+        // With noise: lateral noise at the silhouettes makes flying pixels (as
+        // on the real sensor) that segmentation may keep; most points still lie
+        // within 1 cm of the carton.
+        let noisy = carton_cloud(Noise::On, &out);
+        let near = noisy.iter().filter(|(p, _)| near_carton(p, 0.01)).count();
+        assert!(
+            near as f32 > 0.95 * noisy.len() as f32,
+            "{near} of {} near",
+            noisy.len()
         );
         let _ = std::fs::remove_file(&out);
         let bad = CloudArgs {
+            scene: "toothpaste".into(),
             views: vec![34],
-            ..args
+            seed: 0,
+            noise: Noise::On,
+            out,
         };
         assert!(
             run(&bad)
