@@ -18,6 +18,8 @@ struct Cli {
 enum Command {
     /// Record a grasp demonstration on its training object (.ggd file).
     Demo(cmd::demo::DemoArgs),
+    /// Build Γ from views, plan grasps, judge the best on the true geometry.
+    Grasp(cmd::grasp::GraspArgs),
     /// Render a built-in scene into a scan directory (depth.png, camera.json, points.ply).
     Scan(cmd::scan::ScanArgs),
     /// Integrate scan directories into an occupancy octree and write it as OctoMap .bt.
@@ -35,6 +37,15 @@ enum Command {
 
 #[derive(Subcommand, Debug)]
 enum BenchWhat {
+    /// Grasp planning: ≥ 300 ranked candidates on a 20 000-point cloud.
+    Grasp {
+        /// Repetitions (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Print JSON lines instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
     Map(cmd::bench::BenchMapArgs),
     /// Back-projection, segmentation, merge and features for one 640×480 frame.
@@ -61,6 +72,7 @@ fn main() -> std::process::ExitCode {
         }
         Some(c) => match c {
             Command::Demo(a) => cmd::demo::run(&a),
+            Command::Grasp(a) => cmd::grasp::run(&a),
             Command::Scan(a) => cmd::scan::run(&a),
             Command::Map(a) => cmd::map::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
@@ -70,6 +82,7 @@ fn main() -> std::process::ExitCode {
                 BenchWhat::Perception { scene, runs, json } => {
                     cmd::bench_perception::run(&scene, runs, json)
                 }
+                BenchWhat::Grasp { runs, json } => cmd::bench_grasp::run(runs, json),
             },
         },
     };
