@@ -39,14 +39,14 @@ use crate::hand::{HAND_BOXES, HandConfig, LINK_BOXES, LINKS, Obb, Waypoint};
 use crate::math::{Aabb, Pose, Vec3, pose_is_finite};
 use crate::nbv::contact;
 use crate::nbv::gain::{GainTable, SensorModel};
-use crate::nbv::grid::{Cell, VirtualCamera, VoxelBlock};
+use crate::nbv::grid::{Cell, VirtualCamera, VoxelBlock, ZEntry};
 use crate::nbv::safety::CollisionModel;
 use crate::octree::{
     IntegrateError, Node, Octree, OctreeConfig, ProjectiveIntegrator, ScanOptions,
 };
 use crate::perception::{
-    self, CloudPoint, FeatureConfig, IndexEntry, Label, ObjectCloud, PerceptionConfig,
-    PerceptionError, Scan,
+    self, CloudPoint, ClusterConfig, FeatureConfig, IndexEntry, Label, ObjectCloud,
+    PerceptionConfig, PerceptionError, Scan,
 };
 use crate::rng::Prng;
 use crate::surface::SurfacePoint;
@@ -65,8 +65,14 @@ pub struct ActiveConfig {
     pub features: FeatureConfig,
     /// Contact extraction of the chosen grasp.
     pub contacts: ContactConfig,
+    /// Which clusters of Γ are kept (stray specks are dropped).
+    pub clusters: ClusterConfig,
     /// The virtual camera of the visibility passes.
     pub gain_camera: VirtualCamera,
+    /// Edge of the cells u2 is evaluated on, in map voxels (1 = the map's
+    /// own voxels; 2 = cubes of 8 voxels, eight times cheaper). p_collision
+    /// always uses the map's voxels.
+    pub gain_cell_voxels: u32,
     /// Growth of bbox(Γ) to Λ_object, metres.
     pub object_margin: f32,
     /// How voxel probabilities enter κ.
@@ -94,11 +100,13 @@ impl ActiveConfig {
             },
             features: FeatureConfig::default(),
             contacts: ContactConfig::default(),
+            clusters: ClusterConfig::default(),
             gain_camera: VirtualCamera::carmine(160, 120),
+            gain_cell_voxels: 2,
             object_margin: 0.03,
             collision: CollisionModel::default(),
             contact_clearance: 0.01,
-            sweep_step: 0.005,
+            sweep_step: 0.01,
         }
     }
 }
@@ -127,6 +135,10 @@ pub struct ActiveStorage<'s> {
     pub index_entries: &'s mut [IndexEntry],
     /// Γ with features (as many as `cloud`).
     pub surface: &'s mut [SurfacePoint],
+    /// Cluster labels (as many as `cloud`).
+    pub cluster_labels: &'s mut [u32],
+    /// Cluster flood-fill queue (as many as `cloud`).
+    pub cluster_queue: &'s mut [u32],
     /// Planner: one entry per cloud point.
     pub planner_cloud: &'s mut [(u32, u32)],
     /// Planner: query kernels, `LINKS` equal chunks.
@@ -139,6 +151,8 @@ pub struct ActiveStorage<'s> {
     pub candidates: &'s mut [Candidate],
     /// Dense voxel block of the utilities.
     pub block: &'s mut [Cell],
+    /// Z-buffer of the visibility pass (one entry per virtual-image pixel).
+    pub zbuffer: &'s mut [ZEntry],
     /// Grasps held for T (one slot each).
     pub grasps: &'s mut [Option<GraspPlan>],
 }
@@ -157,11 +171,14 @@ pub struct ActiveVision<'s, const K: usize = 96, const C: usize = 24> {
     index_entries: &'s mut [IndexEntry],
     surface: &'s mut [SurfacePoint],
     surface_len: usize,
+    cluster_labels: &'s mut [u32],
+    cluster_queue: &'s mut [u32],
     planner: Planner,
     models: &'s [GraspModel<K, C>],
     workspace: PlannerWorkspace<'s>,
     candidates: &'s mut [Candidate],
     block: &'s mut [Cell],
+    zbuffer: &'s mut [ZEntry],
     grasps: &'s mut [Option<GraspPlan>],
     gain: GainTable,
     sensor: SensorModel,
@@ -242,6 +259,8 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             index_entries: storage.index_entries,
             surface: storage.surface,
             surface_len: 0,
+            cluster_labels: storage.cluster_labels,
+            cluster_queue: storage.cluster_queue,
             planner,
             models,
             workspace: PlannerWorkspace::new(
@@ -252,6 +271,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             ),
             candidates: storage.candidates,
             block: storage.block,
+            zbuffer: storage.zbuffer,
             grasps: storage.grasps,
             gain: GainTable::new(&sensor),
             sensor,
@@ -308,13 +328,60 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         self.degraded_frames
     }
 
+    /// Keeps only the points of Γ's significant clusters in the planner's
+    /// view of Γ (see [`crate::perception::cluster`]). On a storage error Γ
+    /// is left whole.
+    fn drop_specks(&mut self) {
+        let n = self.surface_len;
+        let surface = &self.surface[..n];
+        let index = match perception::SpatialIndex::build(
+            surface.iter().map(|p| p.p),
+            self.cfg.clusters.radius * 0.5,
+            self.index_starts,
+            self.index_entries,
+        ) {
+            Ok(i) => i,
+            Err(e) => {
+                log::warn!("cluster filter skipped: {e}");
+                return;
+            }
+        };
+        let pos = |i: usize| surface.get(i).map_or(Vec3::zeros(), |p| p.p);
+        match perception::filter_clusters(
+            n,
+            &pos,
+            &index,
+            &self.cfg.clusters,
+            self.cluster_labels,
+            self.cluster_queue,
+        ) {
+            Ok(r) => log::debug!("clusters of Γ: {r:?}"),
+            Err(e) => {
+                log::warn!("cluster filter skipped: {e}");
+                return;
+            }
+        }
+        let mut w = 0;
+        for r in 0..n {
+            if self.cluster_labels[r] == 1 {
+                self.surface[w] = self.surface[r];
+                w += 1;
+            }
+        }
+        self.surface_len = w;
+    }
+
     fn slot(&self, id: GraspId) -> Result<&GraspPlan, BackendError> {
         self.grasp(id).ok_or(BackendError::UnknownGrasp)
     }
 
-    /// Λ_object: bbox(Γ) grown by the margin, clipped above the table.
+    /// Λ_object: bbox(Γ) (of its kept clusters) grown by the margin, clipped
+    /// above the table.
     fn object_region(&self) -> Option<Aabb> {
-        let b = self.cloud.bounds();
+        let mut b = Aabb::EMPTY;
+        for p in self.surface() {
+            b.extend(&p.p);
+        }
         if b.is_empty() {
             return None;
         }
@@ -332,11 +399,20 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
     }
 
     /// Copies the map's leaves overlapping the block into it.
-    fn fill_block(octree: &Octree<&'s mut [Node]>, block: &mut VoxelBlock<'_>) {
+    fn fill_block(octree: &Octree<&'s mut [Node]>, block: &mut VoxelBlock<'_>, occupied_l: f32) {
         let bounds = block.bounds();
         let res = octree.resolution();
         let grid = *octree.grid();
         for leaf in octree.leaves_in_aabb(&bounds) {
+            if leaf.depth == crate::octree::TREE_DEPTH {
+                let k = leaf.key.0;
+                let off = crate::octree::KEY_OFFSET as i64;
+                block.merge_voxel(
+                    [k[0] as i64 - off, k[1] as i64 - off, k[2] as i64 - off],
+                    leaf.log_odds,
+                );
+                continue;
+            }
             let min = Vec3::new(
                 grid.key_to_min_coord(leaf.key.0[0]) as f32,
                 grid.key_to_min_coord(leaf.key.0[1]) as f32,
@@ -345,6 +421,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             let size = (res * leaf.cells_per_axis() as f64) as f32;
             block.merge_region(&min, size, leaf.log_odds);
         }
+        block.settle(occupied_l);
     }
 
     /// The hand's poses along τ, at most `sweep_step` apart, with the
@@ -376,11 +453,13 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         }
     }
 
-    /// Builds Λc for `plan` in the block: region, map content and marks.
+    /// Builds Λc for `plan` in the block (cells of at least
+    /// `min_cell_voxels` voxels): region, map content and marks.
     fn build_swept_block<'b>(
         &self,
         plan: &GraspPlan,
         cells: &'b mut [Cell],
+        min_cell_voxels: u32,
     ) -> Result<VoxelBlock<'b>, BackendError> {
         let hand = &self.planner.hand;
         let mut region = Aabb::EMPTY;
@@ -392,9 +471,10 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         if region.is_empty() {
             return Err(BackendError::Internal);
         }
-        let mut block = VoxelBlock::new(cells, &region, self.cfg.resolution as f32)
-            .map_err(|_| BackendError::Capacity)?;
-        Self::fill_block(&self.octree, &mut block);
+        let mut block =
+            VoxelBlock::with_min_cell(cells, &region, self.cfg.resolution as f32, min_cell_voxels)
+                .map_err(|_| BackendError::Capacity)?;
+        Self::fill_block(&self.octree, &mut block, self.occupied_l);
         self.for_each_swept_pose(plan, |pose, q| {
             for b in hand.collision_boxes(pose, q).iter() {
                 block.mark_obb(b, true);
@@ -438,18 +518,25 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         &self,
         g: GraspId,
         cells: &mut [Cell],
+        zbuf: &mut [ZEntry],
         candidates: ViewMask,
         out: &mut [f32; MAX_VIEWS],
     ) -> Result<(), BackendError> {
         let plan = self.slot(g)?;
-        let mut block = self.build_swept_block(plan, cells)?;
+        let mut block = self.build_swept_block(plan, cells, self.cfg.gain_cell_voxels)?;
         for v in candidates.iter() {
             let pose = self
                 .views
                 .get(v as usize)
                 .map_err(|_| BackendError::UnknownView)?;
             out[v as usize] = block
-                .visible_gain(&self.cfg.gain_camera, pose, &self.gain, self.occupied_l)
+                .visible_gain(
+                    &self.cfg.gain_camera,
+                    pose,
+                    &self.gain,
+                    self.occupied_l,
+                    zbuf,
+                )
                 .u2();
         }
         Ok(())
@@ -551,6 +638,7 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         } else {
             degraded = true;
         }
+        self.drop_specks();
         let eye = frame.world_from_camera.translation.vector;
         if !self.eyes.iter().any(|(w, _)| *w == v) {
             let _ = self.eyes.push((v, eye));
@@ -664,25 +752,45 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
                     }
                     return Ok(());
                 };
-                let mut block = VoxelBlock::new(self.block, &region, self.cfg.resolution as f32)
-                    .map_err(|_| BackendError::Capacity)?;
-                Self::fill_block(&self.octree, &mut block);
+                let mut block = VoxelBlock::with_min_cell(
+                    self.block,
+                    &region,
+                    self.cfg.resolution as f32,
+                    self.cfg.gain_cell_voxels,
+                )
+                .map_err(|_| BackendError::Capacity)?;
+                Self::fill_block(&self.octree, &mut block, self.occupied_l);
                 block.mark_all();
+                log::debug!(
+                    "Λ_object block: region {:?}..{:?}, dims {:?}, cell voxels {}",
+                    region.min,
+                    region.max,
+                    block.dims(),
+                    block.cell_voxels()
+                );
                 for v in candidates.iter() {
                     let pose = self
                         .views
                         .get(v as usize)
                         .map_err(|_| BackendError::UnknownView)?;
                     out[v as usize] = block
-                        .visible_gain(&self.cfg.gain_camera, pose, &self.gain, self.occupied_l)
+                        .visible_gain(
+                            &self.cfg.gain_camera,
+                            pose,
+                            &self.gain,
+                            self.occupied_l,
+                            self.zbuffer,
+                        )
                         .u2();
                 }
                 Ok(())
             }
             Utility::SafetyGain(g) => {
                 let cells = core::mem::take(&mut self.block);
-                let result = self.safety_gains(g, &mut *cells, candidates, out);
+                let zbuf = core::mem::take(&mut self.zbuffer);
+                let result = self.safety_gains(g, &mut *cells, &mut *zbuf, candidates, out);
                 self.block = cells;
+                self.zbuffer = zbuf;
                 result
             }
         }
@@ -691,7 +799,7 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
     fn p_collision(&mut self, id: GraspId) -> Result<f32, BackendError> {
         let cells = core::mem::take(&mut self.block);
         let result = self.slot(id).and_then(|plan| {
-            self.build_swept_block(plan, &mut *cells).map(|block| {
+            self.build_swept_block(plan, &mut *cells, 1).map(|block| {
                 self.cfg
                     .collision
                     .kappa(block.marked_logodds())

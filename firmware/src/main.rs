@@ -39,6 +39,8 @@ enum Command {
 
 #[derive(Subcommand, Debug)]
 enum BenchWhat {
+    /// One view-selection decision over Ξ after three views, and a whole trial.
+    Nbv(cmd::bench_nbv::BenchNbvArgs),
     /// Grasp planning: ≥ 300 ranked candidates on a 20 000-point cloud.
     Grasp {
         /// Repetitions (the median is reported).
@@ -78,6 +80,7 @@ fn main() -> std::process::ExitCode {
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Bench { what } => match what {
+                BenchWhat::Nbv(a) => cmd::bench_nbv::run(&a),
                 BenchWhat::Map(a) => cmd::bench::run_map(&a),
                 BenchWhat::Perception { scene, runs, json } => {
                     cmd::bench_perception::run(&scene, runs, json)

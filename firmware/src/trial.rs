@@ -19,7 +19,7 @@ use gazegrasp_core::grasp::{
 };
 use gazegrasp_core::hand::{LinkId, Waypoint};
 use gazegrasp_core::math::Vec3;
-use gazegrasp_core::nbv::grid::Cell;
+use gazegrasp_core::nbv::grid::{Cell, ZEntry};
 use gazegrasp_core::octree::{Node, ProjectiveIntegrator};
 use gazegrasp_core::perception::{CloudPoint, IndexEntry, Label, SpatialIndex};
 use gazegrasp_core::rng::Prng;
@@ -78,6 +78,9 @@ pub struct Capacities {
     pub block: usize,
     /// Grasps held for T.
     pub grasps: usize,
+    /// Pixels of the visibility pass's virtual image (at least the
+    /// configured virtual camera's).
+    pub virtual_pixels: usize,
 }
 
 impl Default for Capacities {
@@ -90,6 +93,7 @@ impl Default for Capacities {
             query_per_link: 4096,
             block: 2 << 20,
             grasps: 64,
+            virtual_pixels: 160 * 120,
         }
     }
 }
@@ -106,12 +110,15 @@ pub struct HostStorage {
     index_starts: Vec<u32>,
     index_entries: Vec<IndexEntry>,
     surface: Vec<SurfacePoint>,
+    cluster_labels: Vec<u32>,
+    cluster_queue: Vec<u32>,
     planner_cloud: Vec<(u32, u32)>,
     query_kernels: Vec<QueryKernel>,
     query_entries: Vec<(u32, u32)>,
     stage1: Vec<Candidate>,
     candidates: Vec<Candidate>,
     block: Vec<Cell>,
+    zbuffer: Vec<ZEntry>,
     grasps: Vec<Option<GraspPlan>>,
 }
 
@@ -132,12 +139,15 @@ impl HostStorage {
             index_starts: vec![0; SpatialIndex::starts_len_for(caps.cloud)],
             index_entries: vec![IndexEntry::default(); caps.cloud],
             surface: vec![SurfacePoint::flat(Vec3::zeros(), Vec3::z()); caps.cloud],
+            cluster_labels: vec![0; caps.cloud],
+            cluster_queue: vec![0; caps.cloud],
             planner_cloud: vec![(0, 0); caps.cloud],
             query_kernels: vec![QueryKernel::ZERO; caps.query_per_link * links],
             query_entries: vec![(0, 0); caps.query_per_link * links],
             stage1: vec![Candidate::ZERO; caps.stage1],
             candidates: vec![Candidate::ZERO; caps.candidates],
             block: vec![Cell::EMPTY; caps.block],
+            zbuffer: vec![ZEntry::EMPTY; caps.virtual_pixels],
             grasps: vec![None; caps.grasps],
         }
     }
@@ -155,12 +165,15 @@ impl HostStorage {
             index_starts: &mut self.index_starts,
             index_entries: &mut self.index_entries,
             surface: &mut self.surface,
+            cluster_labels: &mut self.cluster_labels,
+            cluster_queue: &mut self.cluster_queue,
             planner_cloud: &mut self.planner_cloud,
             query_kernels: &mut self.query_kernels,
             query_entries: &mut self.query_entries,
             stage1: &mut self.stage1,
             candidates: &mut self.candidates,
             block: &mut self.block,
+            zbuffer: &mut self.zbuffer,
             grasps: &mut self.grasps,
         }
     }

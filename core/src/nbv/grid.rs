@@ -9,11 +9,14 @@
 //! caller-owned storage, and may use cells of 2ⁿ voxels when the region is
 //! larger than the storage.
 //!
-//! Visibility (Fig. 5): from a virtual camera at the candidate view, rays are
-//! cast through a virtual image; along each ray, free cells are transparent
-//! and visible, and the first unknown or occupied cell is visible and stops
-//! the ray. A cell reached by several rays counts once. Only cells marked as
-//! members of the set (Λ_object or Λc) count toward u2; all cells occlude.
+//! Visibility (Fig. 5) is the paper's frustum culling: the cells are
+//! projected into a virtual image of the candidate view; free cells are
+//! transparent, and many may project onto the same pixel, while unknown and
+//! occupied cells may not be projected on top of one another — per pixel only
+//! the nearest of them is seen (a z-buffer). A cell counts once however many
+//! pixels it covers. Only cells marked as members of the set (Λ_object or Λc)
+//! count toward u2; all cells occlude. Two linear passes over the block per
+//! view, so the cost is proportional to its cells and cache-friendly.
 
 use crate::camera::Intrinsics;
 use crate::hand::Obb;
@@ -31,10 +34,9 @@ pub const UNKNOWN: i16 = i16::MIN;
 pub struct Cell {
     /// Log-odds × [`L_SCALE`], or [`UNKNOWN`].
     pub l: i16,
-    /// Bit 0: member of the set under evaluation.
+    /// Bit 0: member of the set under evaluation (bit 1 is scratch of the
+    /// visibility pass).
     pub mark: u8,
-    /// Visit stamp for de-duplication within one view.
-    pub stamp: u8,
 }
 
 impl Cell {
@@ -42,7 +44,6 @@ impl Cell {
     pub const EMPTY: Cell = Cell {
         l: UNKNOWN,
         mark: 0,
-        stamp: 0,
     };
 
     /// Log-odds, `None` when unknown.
@@ -96,8 +97,11 @@ pub struct VoxelBlock<'a> {
     cell: f32,
     /// Map voxels per cell edge (1, 2, 4, …).
     cell_voxels: u32,
+    /// log2 of `cell_voxels`.
+    cell_shift: u32,
+    /// Lattice index of the map voxel at the block's lower corner.
+    origin_voxel: [i64; 3],
     dims: [u32; 3],
-    stamp: u8,
 }
 
 /// What one visibility pass found.
@@ -158,6 +162,18 @@ impl<'a> VoxelBlock<'a> {
     /// [`MAX_CELL_VOXELS`] voxels) whose cells fit in `cells`. Every cell starts
     /// unknown and unmarked.
     pub fn new(cells: &'a mut [Cell], region: &Aabb, resolution: f32) -> Result<Self, GridError> {
+        Self::with_min_cell(cells, region, resolution, 1)
+    }
+
+    /// Like [`VoxelBlock::new`] with cells of at least `min_cell_voxels` map
+    /// voxels a side (rounded up to a power of two): a coarser evaluation grid
+    /// for the utilities (see [`VoxelBlock::settle`]).
+    pub fn with_min_cell(
+        cells: &'a mut [Cell],
+        region: &Aabb,
+        resolution: f32,
+        min_cell_voxels: u32,
+    ) -> Result<Self, GridError> {
         if region.is_empty()
             || !crate::math::is_finite3(&region.min)
             || !crate::math::is_finite3(&region.max)
@@ -165,7 +181,9 @@ impl<'a> VoxelBlock<'a> {
         {
             return Err(GridError::BadRegion);
         }
-        let mut cell_voxels = 1u32;
+        let mut cell_voxels = min_cell_voxels
+            .clamp(1, MAX_CELL_VOXELS)
+            .next_power_of_two();
         loop {
             let cell = resolution * cell_voxels as f32;
             let lo = [
@@ -189,13 +207,15 @@ impl<'a> VoxelBlock<'a> {
                 let used = (dims[0] * dims[1] * dims[2]) as usize;
                 let cells = &mut cells[..used];
                 cells.fill(Cell::EMPTY);
+                let cv = cell_voxels as i64;
                 return Ok(VoxelBlock {
                     cells,
                     origin: Vec3::new(lo[0] * cell, lo[1] * cell, lo[2] * cell),
                     cell,
                     cell_voxels,
+                    cell_shift: cell_voxels.trailing_zeros(),
+                    origin_voxel: [lo[0] as i64 * cv, lo[1] as i64 * cv, lo[2] as i64 * cv],
                     dims,
-                    stamp: 0,
                 });
             }
             if cell_voxels >= MAX_CELL_VOXELS {
@@ -267,10 +287,12 @@ impl<'a> VoxelBlock<'a> {
         self.origin + Vec3::new(i as f32 + 0.5, j as f32 + 0.5, k as f32 + 0.5) * self.cell
     }
 
-    /// Merges a known map region into the block: every cell overlapping the
-    /// axis-aligned cube [`min`, `min` + `size`)³ takes log-odds `l` (for
-    /// coarse cells: occupied wins over unknown wins over free, and among
-    /// known values the maximum, like an octree's inner nodes).
+    /// Merges a known map region into the block: the cells overlapping the
+    /// axis-aligned cube [`min`, `min` + `size`)³ (a leaf of the map, aligned
+    /// to the voxel lattice) take log-odds `l`. A fine cell is covered by one
+    /// leaf. A coarse cell keeps the maximum of its known voxels, like an
+    /// octree's inner node, and counts how many of its voxels are known (in
+    /// `mark`'s upper bits) for [`VoxelBlock::settle`].
     pub fn merge_region(&mut self, min: &Vec3, size: f32, l: f32) {
         let q = quantise(l);
         let eps = self.cell * 1e-3;
@@ -280,33 +302,104 @@ impl<'a> VoxelBlock<'a> {
         let (x0, x1) = (lo[0].max(0), hi[0].min(nx as i64 - 1));
         let (y0, y1) = (lo[1].max(0), hi[1].min(ny as i64 - 1));
         let (z0, z1) = (lo[2].max(0), hi[2].min(nz as i64 - 1));
-        let coarse = self.cell_voxels > 1;
+        if self.cell_voxels == 1 {
+            for k in z0..=z1 {
+                for j in y0..=y1 {
+                    for i in x0..=x1 {
+                        if let Some(idx) = self.index(i, j, k) {
+                            self.cells[idx].l = q;
+                        }
+                    }
+                }
+            }
+            return;
+        }
+        // Voxels of the leaf inside coarse cell index `c` along one axis.
+        let res = self.cell / self.cell_voxels as f32;
+        let overlap = |ax: usize, c: i64| -> u32 {
+            let c0 = self.origin[ax] + c as f32 * self.cell;
+            let a = min[ax].max(c0);
+            let b = (min[ax] + size).min(c0 + self.cell);
+            let v = libm::roundf((b - a) / res);
+            if v > 0.0 { v as u32 } else { 0 }
+        };
         for k in z0..=z1 {
+            let oz = overlap(2, k);
             for j in y0..=y1 {
+                let oy = overlap(1, j);
                 for i in x0..=x1 {
+                    let known = overlap(0, i) * oy * oz;
                     if let Some(idx) = self.index(i, j, k) {
                         let c = &mut self.cells[idx];
-                        if !coarse || c.l == UNKNOWN {
-                            // A fine cell is covered by exactly one leaf; a
-                            // coarse cell takes the first value and then the
-                            // maximum.
-                            c.l = q;
-                        } else if q > c.l {
+                        if c.l == UNKNOWN || q > c.l {
                             c.l = q;
                         }
+                        let count = ((c.mark >> 2) as u32 + known).min(63) as u8;
+                        c.mark = (c.mark & 3) | (count << 2);
                     }
                 }
             }
         }
     }
 
+    /// Merges one map voxel, named by its lattice index (the voxel whose lower
+    /// corner is at `index × resolution`; OctoMap's key minus 32768), with
+    /// log-odds `l`: the fast path of [`VoxelBlock::merge_region`] for
+    /// finest-level leaves.
+    pub fn merge_voxel(&mut self, index: [i64; 3], l: f32) {
+        let q = quantise(l);
+        let rel = [
+            index[0] - self.origin_voxel[0],
+            index[1] - self.origin_voxel[1],
+            index[2] - self.origin_voxel[2],
+        ];
+        if rel.iter().any(|&r| r < 0) {
+            return;
+        }
+        let sh = self.cell_shift;
+        let Some(idx) = self.index(rel[0] >> sh, rel[1] >> sh, rel[2] >> sh) else {
+            return;
+        };
+        let c = &mut self.cells[idx];
+        if self.cell_voxels == 1 {
+            c.l = q;
+            return;
+        }
+        if c.l == UNKNOWN || q > c.l {
+            c.l = q;
+        }
+        let count = ((c.mark >> 2) + 1).min(63);
+        c.mark = (c.mark & 3) | (count << 2);
+    }
+
+    /// Finishes filling a coarse block: a coarse cell that is not occupied
+    /// and has fewer than half of its voxels known is unknown (it would
+    /// otherwise look transparent because one known child was free). Clears
+    /// the counts. Nothing to do for a fine block.
+    pub fn settle(&mut self, occupied_l: f32) {
+        if self.cell_voxels == 1 {
+            return;
+        }
+        let occ_q = quantise(occupied_l);
+        let v = self.cell_voxels;
+        let half = ((v * v * v) / 2).min(63) as u8;
+        for c in self.cells.iter_mut() {
+            let known = c.mark >> 2;
+            if c.l != UNKNOWN && c.l < occ_q && known < half {
+                c.l = UNKNOWN;
+            }
+            c.mark &= 3;
+        }
+    }
+
     /// Marks (or unmarks) every cell whose centre lies in the oriented box
-    /// `b` (a hand collision box, say).
+    /// `b` (a hand collision box, say). Scanline fill: for each row of cells
+    /// the centres inside the box form one interval along x, found from the
+    /// three slabs of the box.
     pub fn mark_obb(&mut self, b: &Obb, on: bool) {
         if !b.is_finite() {
             return;
         }
-        // World-axis half extents of the box.
         let m = &b.axes;
         let h = &b.half;
         let ext = Vec3::new(
@@ -317,18 +410,55 @@ impl<'a> VoxelBlock<'a> {
         let lo = self.cell_of(&(b.center - ext));
         let hi = self.cell_of(&(b.center + ext));
         let [nx, ny, nz] = self.dims;
+        let (x0, x1) = (lo[0].max(0), hi[0].min(nx as i64 - 1));
+        if x0 > x1 {
+            return;
+        }
+        // Box axis i (column i of `axes`): a_i · (p − c) ∈ [−h_i, h_i].
+        let axes = [
+            m.column(0).into_owned(),
+            m.column(1).into_owned(),
+            m.column(2).into_owned(),
+        ];
+        let half = [h.x, h.y, h.z];
         for k in lo[2].max(0)..=hi[2].min(nz as i64 - 1) {
             for j in lo[1].max(0)..=hi[1].min(ny as i64 - 1) {
-                for i in lo[0].max(0)..=hi[0].min(nx as i64 - 1) {
-                    let p = self.center(i as u32, j as u32, k as u32);
-                    if b.contains(&p) {
-                        if let Some(idx) = self.index(i, j, k) {
-                            if on {
-                                self.cells[idx].mark |= 1;
-                            } else {
-                                self.cells[idx].mark &= !1;
-                            }
+                let row0 = self.center(0, j as u32, k as u32) - b.center;
+                // Centre of cell i along this row: row0 + i·cell·x̂.
+                let (mut t_lo, mut t_hi) = (x0 as f32, x1 as f32);
+                for ax in 0..3 {
+                    let a = &axes[ax];
+                    let base = a.dot(&row0);
+                    let slope = a.x * self.cell;
+                    if slope.abs() < 1e-12 {
+                        if base.abs() > half[ax] {
+                            t_hi = -1.0;
                         }
+                        continue;
+                    }
+                    let (mut u, mut v) = ((-half[ax] - base) / slope, (half[ax] - base) / slope);
+                    if u > v {
+                        core::mem::swap(&mut u, &mut v);
+                    }
+                    t_lo = t_lo.max(u);
+                    t_hi = t_hi.min(v);
+                }
+                if !(t_lo <= t_hi) {
+                    continue;
+                }
+                let i0 = libm::ceilf(t_lo) as i64;
+                let i1 = libm::floorf(t_hi) as i64;
+                if i0 > i1 {
+                    continue;
+                }
+                let (Some(a), Some(z)) = (self.index(i0, j, k), self.index(i1, j, k)) else {
+                    continue;
+                };
+                for c in &mut self.cells[a..=z] {
+                    if on {
+                        c.mark |= 1;
+                    } else {
+                        c.mark &= !1;
                     }
                 }
             }
@@ -353,206 +483,151 @@ impl<'a> VoxelBlock<'a> {
             .map(|c| c.logodds())
     }
 
-    fn next_stamp(&mut self) -> u8 {
-        if self.stamp == u8::MAX {
-            self.cells.iter_mut().for_each(|c| c.stamp = 0);
-            self.stamp = 0;
-        }
-        self.stamp += 1;
-        self.stamp
-    }
-
     /// The visibility pass of Fig. 5 from a camera at `world_from_camera`:
     /// Σ I and D over the marked cells it sees. `occupied_l` is the map's
-    /// occupancy threshold in log-odds.
+    /// occupancy threshold in log-odds; `zbuf` needs one entry per pixel of
+    /// the virtual image (a shorter buffer sees nothing).
+    ///
+    /// It is the paper's frustum culling with a z-buffer: every unknown or
+    /// occupied cell in the frustum is splatted over the pixels its cube
+    /// covers, keeping the nearest per pixel (they may not be projected on top
+    /// of one another); then a marked cell is visible when it is in front of
+    /// the nearest such cell at its centre's pixel (free cells — many may
+    /// share a pixel) or is that nearest cell itself.
     pub fn visible_gain(
         &mut self,
         camera: &VirtualCamera,
         world_from_camera: &Pose,
         table: &GainTable,
         occupied_l: f32,
+        zbuf: &mut [ZEntry],
     ) -> Visibility {
-        let stamp = self.next_stamp();
-        let occ_q = quantise(occupied_l);
-        let eye = world_from_camera.translation.vector;
-        let rot = world_from_camera.rotation;
-        let bounds = self.bounds();
-        let k = &camera.intrinsics;
         let mut vis = Visibility::default();
-        // Only pixels whose rays can meet the block: project its corners.
-        let Some((u0, u1, v0, v1)) = self.pixel_window(camera, world_from_camera) else {
+        let k = &camera.intrinsics;
+        let (w, h) = (k.width as usize, k.height as usize);
+        if zbuf.len() < w * h || w == 0 || h == 0 {
             return vis;
-        };
-        for v in v0..=v1 {
-            for u in u0..=u1 {
-                let d_cam = k.ray(u as f32, v as f32);
-                let d = rot * d_cam.normalize();
-                let Some((t0, t1)) = ray_box(&eye, &d, &bounds) else {
-                    continue;
-                };
-                let t1 = t1.min(camera.max_range);
-                if t0 >= t1 {
-                    continue;
+        }
+        let zbuf = &mut zbuf[..w * h];
+        zbuf.fill(ZEntry::EMPTY);
+        let occ_q = quantise(occupied_l);
+        let cam_from_world = world_from_camera.inverse();
+        let r = cam_from_world.rotation.to_rotation_matrix();
+        let m = r.matrix();
+        // Camera-frame position of cell (0, 0, 0)'s centre and the steps.
+        let c000 = cam_from_world
+            .transform_point(&(self.center(0, 0, 0)).into())
+            .coords;
+        let dx = m.column(0) * self.cell;
+        let dy = m.column(1) * self.cell;
+        let dz = m.column(2) * self.cell;
+        let (fx, fy, cx, cy) = (k.fx, k.fy, k.cx, k.cy);
+        let max_range = camera.max_range;
+        // Splat footprint: the cube's projected half-size (at least the
+        // centre pixel), so neighbouring cells tile the image.
+        let half = 0.5 * self.cell;
+        let [nx, ny, nz] = self.dims;
+        let wf = w as f32 - 0.5;
+        let hf = h as f32 - 0.5;
+        // Pass 1: splat the occluders (unknown and occupied cells).
+        let mut idx = 0usize;
+        for kz in 0..nz {
+            for jy in 0..ny {
+                let mut p = c000 + dy * jy as f32 + dz * kz as f32;
+                for _ in 0..nx {
+                    let c = self.cells[idx];
+                    if (c.l == UNKNOWN || c.l >= occ_q) && p.z > 1e-3 && p.z <= max_range {
+                        let iz = 1.0 / p.z;
+                        let u = fx * p.x * iz + cx;
+                        let v = fy * p.y * iz + cy;
+                        let ru = half * fx * iz;
+                        let rv = half * fy * iz;
+                        if u + ru >= -0.5 && v + rv >= -0.5 && u - ru < wf && v - rv < hf {
+                            let u0 = libm::roundf(u - ru).max(0.0) as usize;
+                            let u1 = (libm::roundf(u + ru).max(0.0) as usize).min(w - 1);
+                            let v0 = libm::roundf(v - rv).max(0.0) as usize;
+                            let v1 = (libm::roundf(v + rv).max(0.0) as usize).min(h - 1);
+                            for row in zbuf[v0 * w..=v1 * w + u1].chunks_mut(w) {
+                                for e in row.iter_mut().take(u1 + 1).skip(u0) {
+                                    if p.z < e.depth {
+                                        *e = ZEntry {
+                                            depth: p.z,
+                                            cell: idx as u32,
+                                        };
+                                    }
+                                }
+                            }
+                        }
+                    }
+                    p += dx;
+                    idx += 1;
                 }
-                self.march(&eye, &d, t0, t1, stamp, occ_q, table, &mut vis);
+            }
+        }
+        // The occluders seen: those nearest at one pixel or more (each once;
+        // bit 1 of `mark` flags a counted cell until the pass ends).
+        for e in zbuf.iter() {
+            if let Some(c) = self.cells.get_mut(e.cell as usize) {
+                if c.mark & 3 == 1 {
+                    c.mark |= 2;
+                    vis.visible += 1;
+                    vis.gain += if c.l == UNKNOWN {
+                        table.unknown()
+                    } else {
+                        table.gain(c.l as f32 / L_SCALE)
+                    };
+                }
+            }
+        }
+        for e in zbuf.iter() {
+            if let Some(c) = self.cells.get_mut(e.cell as usize) {
+                c.mark &= !2;
+            }
+        }
+        // Pass 2: the marked free cells in front of the nearest occluder.
+        let mut idx = 0usize;
+        for kz in 0..nz {
+            for jy in 0..ny {
+                let mut p = c000 + dy * jy as f32 + dz * kz as f32;
+                for _ in 0..nx {
+                    let c = self.cells[idx];
+                    let free = c.l != UNKNOWN && c.l < occ_q;
+                    if free && c.mark & 1 != 0 && p.z > 1e-3 && p.z <= max_range {
+                        let iz = 1.0 / p.z;
+                        let u = fx * p.x * iz + cx;
+                        let v = fy * p.y * iz + cy;
+                        if u >= -0.5 && v >= -0.5 && u < wf && v < hf {
+                            let pix = (v + 0.5) as usize * w + (u + 0.5) as usize;
+                            if p.z < zbuf[pix.min(w * h - 1)].depth {
+                                vis.visible += 1;
+                                vis.gain += table.gain(c.l as f32 / L_SCALE);
+                            }
+                        }
+                    }
+                    p += dx;
+                    idx += 1;
+                }
             }
         }
         vis
     }
-
-    /// The pixel rectangle covering the block's projection (None when the
-    /// block is wholly behind the camera or outside the image).
-    fn pixel_window(
-        &self,
-        camera: &VirtualCamera,
-        world_from_camera: &Pose,
-    ) -> Option<(u32, u32, u32, u32)> {
-        let k = &camera.intrinsics;
-        let b = self.bounds();
-        let cam_from_world = world_from_camera.inverse();
-        let eye = world_from_camera.translation.vector;
-        if b.contains(&eye) {
-            return Some((0, k.width as u32 - 1, 0, k.height as u32 - 1));
-        }
-        let (mut umin, mut umax, mut vmin, mut vmax) = (
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-            f32::INFINITY,
-            f32::NEG_INFINITY,
-        );
-        let mut any_front = false;
-        for c in 0..8 {
-            let p = Vec3::new(
-                if c & 1 == 0 { b.min.x } else { b.max.x },
-                if c & 2 == 0 { b.min.y } else { b.max.y },
-                if c & 4 == 0 { b.min.z } else { b.max.z },
-            );
-            let q = cam_from_world.transform_point(&p.into()).coords;
-            if q.z <= 1e-4 {
-                // A corner behind the camera: the projection is unbounded.
-                return Some((0, k.width as u32 - 1, 0, k.height as u32 - 1));
-            }
-            any_front = true;
-            if let Some((u, v)) = k.project_ideal(&q) {
-                umin = umin.min(u);
-                umax = umax.max(u);
-                vmin = vmin.min(v);
-                vmax = vmax.max(v);
-            }
-        }
-        if !any_front {
-            return None;
-        }
-        let w = k.width as f32 - 1.0;
-        let h = k.height as f32 - 1.0;
-        if umax < 0.0 || vmax < 0.0 || umin > w || vmin > h {
-            return None;
-        }
-        Some((
-            libm::floorf(umin.max(0.0)) as u32,
-            libm::ceilf(umax.min(w)) as u32,
-            libm::floorf(vmin.max(0.0)) as u32,
-            libm::ceilf(vmax.min(h)) as u32,
-        ))
-    }
-
-    /// 3D-DDA (Amanatides and Woo) from `t0` to `t1` along `eye + t d`.
-    #[allow(clippy::too_many_arguments)]
-    fn march(
-        &mut self,
-        eye: &Vec3,
-        d: &Vec3,
-        t0: f32,
-        t1: f32,
-        stamp: u8,
-        occ_q: i16,
-        table: &GainTable,
-        vis: &mut Visibility,
-    ) {
-        let start = eye + d * (t0 + self.cell * 1e-4);
-        let mut c = self.cell_of(&start);
-        let [nx, ny, nz] = self.dims;
-        for (a, n) in c.iter_mut().zip([nx, ny, nz]) {
-            *a = (*a).clamp(0, n as i64 - 1);
-        }
-        let mut step = [0i64; 3];
-        let mut t_max = [f32::INFINITY; 3];
-        let mut t_delta = [f32::INFINITY; 3];
-        for ax in 0..3 {
-            let da = d[ax];
-            if da > 0.0 {
-                step[ax] = 1;
-                let boundary = self.origin[ax] + (c[ax] + 1) as f32 * self.cell;
-                t_max[ax] = (boundary - eye[ax]) / da;
-                t_delta[ax] = self.cell / da;
-            } else if da < 0.0 {
-                step[ax] = -1;
-                let boundary = self.origin[ax] + c[ax] as f32 * self.cell;
-                t_max[ax] = (boundary - eye[ax]) / da;
-                t_delta[ax] = -self.cell / da;
-            }
-        }
-        let max_steps = (nx + ny + nz) as usize + 3;
-        for _ in 0..max_steps {
-            let Some(idx) = self.index(c[0], c[1], c[2]) else {
-                return;
-            };
-            let cell = &mut self.cells[idx];
-            let stops = cell.l == UNKNOWN || cell.l >= occ_q;
-            if cell.stamp != stamp {
-                cell.stamp = stamp;
-                if cell.mark & 1 != 0 {
-                    vis.visible += 1;
-                    vis.gain += if cell.l == UNKNOWN {
-                        table.unknown()
-                    } else {
-                        table.gain(cell.l as f32 / L_SCALE)
-                    };
-                }
-            }
-            if stops {
-                return;
-            }
-            // Advance along the axis whose boundary is nearest.
-            let ax = if t_max[0] < t_max[1] {
-                if t_max[0] < t_max[2] { 0 } else { 2 }
-            } else if t_max[1] < t_max[2] {
-                1
-            } else {
-                2
-            };
-            if t_max[ax] > t1 {
-                return;
-            }
-            c[ax] += step[ax];
-            t_max[ax] += t_delta[ax];
-        }
-    }
 }
 
-/// Slab test: the parameter interval where `o + t d` (t ≥ 0) is inside `b`.
-pub fn ray_box(o: &Vec3, d: &Vec3, b: &Aabb) -> Option<(f32, f32)> {
-    let mut t0 = 0.0f32;
-    let mut t1 = f32::INFINITY;
-    for ax in 0..3 {
-        if d[ax].abs() < 1e-12 {
-            if o[ax] < b.min[ax] || o[ax] > b.max[ax] {
-                return None;
-            }
-            continue;
-        }
-        let inv = 1.0 / d[ax];
-        let (mut a, mut c) = ((b.min[ax] - o[ax]) * inv, (b.max[ax] - o[ax]) * inv);
-        if a > c {
-            core::mem::swap(&mut a, &mut c);
-        }
-        t0 = t0.max(a);
-        t1 = t1.min(c);
-        if t0 > t1 {
-            return None;
-        }
-    }
-    Some((t0, t1))
+/// One pixel of the visibility pass's z-buffer: the nearest occluding cell.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ZEntry {
+    /// Its depth along the optical axis, metres (∞ when none).
+    pub depth: f32,
+    /// Its index in the block.
+    pub cell: u32,
+}
+
+impl ZEntry {
+    /// No occluder.
+    pub const EMPTY: ZEntry = ZEntry {
+        depth: f32::INFINITY,
+        cell: u32::MAX,
+    };
 }
 
 #[cfg(test)]
@@ -562,6 +637,10 @@ mod tests {
     use crate::nbv::gain::SensorModel;
 
     extern crate std;
+
+    fn zbuf(cam: &VirtualCamera) -> std::vec::Vec<ZEntry> {
+        std::vec![ZEntry::EMPTY; cam.intrinsics.pixel_count()]
+    }
 
     fn block(storage: &mut [Cell]) -> VoxelBlock<'_> {
         // 10 × 10 × 10 cells of 1 cm over [0, 0.1)³.
@@ -598,6 +677,111 @@ mod tests {
         ));
     }
 
+    #[test]
+    fn mark_obb_marks_exactly_the_centres_inside() {
+        let region =
+            Aabb::from_corners(Vec3::new(-0.05, -0.05, -0.05), Vec3::new(0.05, 0.05, 0.05));
+        let mut r = crate::rng::Prng::new(5);
+        for _ in 0..20 {
+            let mut s = std::vec![Cell::EMPTY; 100_000];
+            let mut blk = VoxelBlock::new(&mut s, &region, 0.0025).unwrap();
+            let rot = crate::math::Rot3::from_euler_angles(
+                r.uniform(-3.0, 3.0),
+                r.uniform(-3.0, 3.0),
+                r.uniform(-3.0, 3.0),
+            );
+            let pose = Pose::from_parts(Vec3::new(r.uniform(-0.02, 0.02), 0.0, 0.01).into(), rot);
+            let obb = Obb::from_frame(&pose, Vec3::zeros(), Vec3::new(0.03, 0.01, 0.012));
+            blk.mark_obb(&obb, true);
+            let [nx, ny, nz] = blk.dims();
+            let mut want = 0;
+            for k in 0..nz {
+                for j in 0..ny {
+                    for i in 0..nx {
+                        let inside = obb.contains(&blk.center(i, j, k));
+                        let marked =
+                            blk.cells()[blk.index(i as i64, j as i64, k as i64).unwrap()].mark & 1
+                                == 1;
+                        // Centres within float rounding of a face may go either way.
+                        let l = obb.to_local(&blk.center(i, j, k));
+                        let edge = (l.x.abs() - 0.03).abs() < 1e-5
+                            || (l.y.abs() - 0.01).abs() < 1e-5
+                            || (l.z.abs() - 0.012).abs() < 1e-5;
+                        if !edge {
+                            assert_eq!(inside, marked, "cell {i},{j},{k}");
+                        }
+                        want += inside as usize;
+                    }
+                }
+            }
+            assert!((blk.marked() as i64 - want as i64).abs() <= 4);
+            blk.mark_obb(&obb, false);
+            assert_eq!(blk.marked(), 0);
+        }
+    }
+
+    #[test]
+    fn merge_voxel_matches_merge_region() {
+        let region = Aabb::from_corners(
+            Vec3::new(-0.0195, 0.0105, -0.0095),
+            Vec3::new(0.0395, 0.0595, 0.0295),
+        );
+        for cv in [1, 2, 4] {
+            let mut s1 = std::vec![Cell::EMPTY; 20_000];
+            let mut s2 = std::vec![Cell::EMPTY; 20_000];
+            let mut a = VoxelBlock::with_min_cell(&mut s1, &region, 0.0025, cv).unwrap();
+            let mut b = VoxelBlock::with_min_cell(&mut s2, &region, 0.0025, cv).unwrap();
+            let mut r = crate::rng::Prng::new(cv as u64);
+            for _ in 0..500 {
+                let ix = [
+                    -10 + r.below(30) as i64,
+                    3 + r.below(22) as i64,
+                    -5 + r.below(18) as i64,
+                ];
+                let l = r.uniform(-2.0, 3.0);
+                a.merge_voxel(ix, l);
+                let min = Vec3::new(ix[0] as f32, ix[1] as f32, ix[2] as f32) * 0.0025;
+                b.merge_region(&min, 0.0025, l);
+            }
+            assert_eq!(a.cells(), b.cells(), "cell voxels {cv}");
+        }
+    }
+
+    #[test]
+    fn coarse_cells_with_few_known_voxels_stay_unknown() {
+        let mut s = std::vec![Cell::EMPTY; 1000];
+        let region = Aabb::from_corners(
+            Vec3::new(0.0005, 0.0005, 0.0005),
+            Vec3::new(0.0395, 0.0395, 0.0395),
+        );
+        // 1 cm map voxels, 2 cm cells: 2 × 2 × 2 cells of 8 voxels.
+        let mut b = VoxelBlock::with_min_cell(&mut s, &region, 0.01, 2).unwrap();
+        assert_eq!((b.dims(), b.cell_voxels()), ([2, 2, 2], 2));
+        let free = -2.0;
+        // Cell (0,0,0): one free voxel of 8 → unknown after settling.
+        b.merge_region(&Vec3::zeros(), 0.01, free);
+        // Cell (1,0,0): a free 2 cm leaf covering it → free.
+        b.merge_region(&Vec3::new(0.02, 0.0, 0.0), 0.02, free);
+        // Cell (0,1,0): five free voxels and one occupied → occupied.
+        for i in 0..5 {
+            let (x, y, z) = (i % 2, 2 + (i / 2) % 2, i / 4);
+            b.merge_region(
+                &Vec3::new(x as f32 * 0.01, y as f32 * 0.01, z as f32 * 0.01),
+                0.01,
+                free,
+            );
+        }
+        b.merge_region(&Vec3::new(0.01, 0.03, 0.01), 0.01, 1.0);
+        // A 4 cm leaf over everything would make every cell fully known.
+        b.settle(0.0);
+        let l = |i, j, k| b.cells()[b.index(i, j, k).unwrap()].logodds();
+        assert_eq!(l(0, 0, 0), None);
+        assert!((l(1, 0, 0).unwrap() - free).abs() < 1e-3);
+        assert!(l(0, 1, 0).unwrap() > 0.0);
+        assert_eq!(l(1, 1, 1), None);
+        assert!(b.cells().iter().all(|c| c.mark >> 2 == 0));
+    }
+
     /// A camera on the +z axis looking down at the block.
     fn top_camera() -> (VirtualCamera, Pose) {
         let cam = VirtualCamera::carmine(64, 48);
@@ -617,7 +801,7 @@ mod tests {
         let (cam, pose) = top_camera();
         let m = SensorModel::default();
         let t = GainTable::new(&m);
-        let vis = b.visible_gain(&cam, &pose, &t, 0.0);
+        let vis = b.visible_gain(&cam, &pose, &t, 0.0, &mut zbuf(&cam));
         // Unknown cells occlude: from above only the 100 top cells are seen
         // (rays slanted toward the rim may catch a few side cells).
         assert!(vis.visible >= 100 && vis.visible <= 136, "{}", vis.visible);
@@ -647,7 +831,7 @@ mod tests {
         let cam = VirtualCamera::carmine(320, 240);
         let m = SensorModel::default();
         let t = GainTable::new(&m);
-        let vis = b.visible_gain(&cam, &pose, &t, 0.0);
+        let vis = b.visible_gain(&cam, &pose, &t, 0.0, &mut zbuf(&cam));
         // Seen: all 500 free cells above (each ray crosses its column) plus the
         // unknown layer at k = 4 (100 cells, a few side cells more).
         assert!(vis.visible >= 600, "{}", vis.visible);
@@ -687,7 +871,7 @@ mod tests {
         assert_eq!(b.marked(), 500);
         let (cam, pose) = top_camera();
         let t = GainTable::new(&SensorModel::default());
-        let vis = b.visible_gain(&cam, &pose, &t, 0.0);
+        let vis = b.visible_gain(&cam, &pose, &t, 0.0, &mut zbuf(&cam));
         assert_eq!(vis.visible, 0);
         assert_eq!(vis.u2(), 0.0);
     }
@@ -704,15 +888,10 @@ mod tests {
             Vec3::y(),
         );
         let t = GainTable::new(&SensorModel::default());
-        assert_eq!(b.visible_gain(&cam, &pose, &t, 0.0).visible, 0);
-    }
-
-    #[test]
-    fn ray_box_slab() {
-        let b = Aabb::from_corners(Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0));
-        let (t0, t1) = ray_box(&Vec3::new(-1.0, 0.5, 0.5), &Vec3::x(), &b).unwrap();
-        assert!((t0 - 1.0).abs() < 1e-6 && (t1 - 2.0).abs() < 1e-6);
-        assert!(ray_box(&Vec3::new(-1.0, 2.0, 0.5), &Vec3::x(), &b).is_none());
-        assert!(ray_box(&Vec3::new(2.0, 0.5, 0.5), &Vec3::x(), &b).is_none());
+        assert_eq!(
+            b.visible_gain(&cam, &pose, &t, 0.0, &mut zbuf(&cam))
+                .visible,
+            0
+        );
     }
 }

@@ -20,6 +20,7 @@
 
 pub mod backproject;
 pub mod cloud;
+pub mod cluster;
 pub mod features;
 mod linalg;
 pub mod segment;
@@ -28,6 +29,7 @@ pub mod synthetic;
 
 pub use backproject::{BackprojectConfig, BackprojectError, RayTable, Scan};
 pub use cloud::{CloudError, CloudPoint, MergeReport, ObjectCloud, ViewId, ViewSet};
+pub use cluster::{ClusterConfig, ClusterError, ClusterReport, filter_clusters};
 pub use features::{FeatureConfig, FeatureError, FeatureReport, compute_features};
 pub use segment::{Label, Plane, SegmentConfig, SegmentError, Segmentation, TablePlane, segment};
 pub use spatial::{IndexEntry, IndexError, Neighbour, SpatialIndex};

@@ -1,6 +1,7 @@
 //! One module per subcommand.
 pub mod bench;
 pub mod bench_grasp;
+pub mod bench_nbv;
 pub mod bench_perception;
 pub mod cloud;
 pub mod demo;
