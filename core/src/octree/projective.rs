@@ -82,18 +82,26 @@ struct Layout {
     total: usize,
 }
 
-// Per-pixel arrays, in units of `n` words.
+// Camera arrays (in units of `n` words): undistorted ray x, y and spacing.
 const RX: usize = 0;
 const RY: usize = 1;
 const SP: usize = 2;
-const ZF: usize = 3;
-const ZE: usize = 4;
-const K0: usize = 5;
-const K1: usize = 6;
-const IX: usize = 7;
-const IY: usize = 8;
-const IZ: usize = 9;
-const PER_PIXEL: usize = 10;
+/// Endpoint depth per pixel (0 = none), per image.
+const ZE_ARR: usize = 3;
+// Per-image records start at `REC · n`, `RECW` words per pixel, fields:
+const REC: usize = 4;
+const RECW: usize = 6;
+/// Free depth (camera z where the ray's free part ends; 0 = no ray).
+const ZF: usize = 0;
+/// Inverse of the segment vector (world frame), x, y, z.
+const IX: usize = 1;
+const IY: usize = 2;
+const IZ: usize = 3;
+/// Endpoint key x | y << 16.
+const K0: usize = 4;
+/// Endpoint key z | 1 << 16 when the pixel has an endpoint.
+const K1: usize = 5;
+const PER_PIXEL: usize = REC + RECW;
 
 impl Layout {
     fn new(w: usize, h: usize) -> Layout {
@@ -386,9 +394,9 @@ fn setup_frame(
     };
     let data = frame.image.data();
     for (i, &d) in data.iter().enumerate().take(n) {
-        words[ZF * n + i] = 0;
-        words[ZE * n + i] = 0;
-        words[K1 * n + i] = 0;
+        words[REC * n + RECW * i + ZF] = 0;
+        words[ZE_ARR * n + i] = 0;
+        words[REC * n + RECW * i + K1] = 0;
         let ray = Vec3::new(f(words, RX * n + i), f(words, RY * n + i), 1.0);
         let p = match (pixel_point_with_ray(pose, &ray, d), free_rays) {
             (Some(p), _) => p,
@@ -399,9 +407,9 @@ fn setup_frame(
         let seg = segment(&origin, &p, opts.max_range);
         if seg.endpoint {
             if let Some(kp) = grid.point_to_key(&p) {
-                words[K0 * n + i] = u32::from(kp.0[0]) | (u32::from(kp.0[1]) << 16);
-                words[K1 * n + i] = u32::from(kp.0[2]) | (1 << 16);
-                words[ZE * n + i] = units_to_metres(d).to_bits();
+                words[REC * n + RECW * i + K0] = u32::from(kp.0[0]) | (u32::from(kp.0[1]) << 16);
+                words[REC * n + RECW * i + K1] = u32::from(kp.0[2]) | (1 << 16);
+                words[ZE_ARR * n + i] = units_to_metres(d).to_bits();
                 s.anything = true;
                 if Some(kp) == ko {
                     s.origin_hit = true;
@@ -423,11 +431,11 @@ fn setup_frame(
         if !(z > 0.0) {
             continue;
         }
-        words[ZF * n + i] = z.to_bits();
+        words[REC * n + RECW * i + ZF] = z.to_bits();
         let inv = |c: f32| 1.0 / if c == 0.0 { 1e-30 } else { c };
-        words[IX * n + i] = inv(e.x).to_bits();
-        words[IY * n + i] = inv(e.y).to_bits();
-        words[IZ * n + i] = inv(e.z).to_bits();
+        words[REC * n + RECW * i + IX] = inv(e.x).to_bits();
+        words[REC * n + RECW * i + IY] = inv(e.y).to_bits();
+        words[REC * n + RECW * i + IZ] = inv(e.z).to_bits();
         s.anything = true;
         s.origin_free = true;
     }
@@ -455,8 +463,8 @@ fn build_pyramid(lay: &Layout, words: &mut [u32]) {
                         }
                         let (a, b, c) = if l == 1 {
                             let i = y * lay.w + x;
-                            let zf = f(words, ZF * n + i);
-                            (zf, zf.max(f(words, ZE * n + i)), f(words, SP * n + i))
+                            let zf = f(words, REC * n + RECW * i + ZF);
+                            (zf, zf.max(f(words, ZE_ARR * n + i)), f(words, SP * n + i))
                         } else {
                             let j = lay.pyr[l - 1] + 3 * (y * pw + x);
                             (f(words, j), f(words, j + 1), f(words, j + 2))
@@ -475,7 +483,19 @@ fn build_pyramid(lay: &Layout, words: &mut [u32]) {
     }
 }
 
+/// `ceil` of a non-negative finite value.
+#[inline(always)]
+fn ceil_nonneg(x: f32) -> i32 {
+    let t = x as i32;
+    if (t as f32) < x { t + 1 } else { t }
+}
+
+/// Pixel rectangles larger than this (pixels) are classified voxel by voxel
+/// (nearest-centre pixel first) rather than in one pass over the rectangle.
+const BATCH_MAX_PIXELS: i32 = 1024;
+
 /// A node's box as the classifier sees it.
+#[derive(Clone, Copy, Debug)]
 struct BoxView {
     /// Minimum corner relative to the sensor, world frame.
     lo: [f32; 3],
@@ -508,9 +528,13 @@ struct ProjSweep<'a> {
     /// Camera-frame offsets of the 8 corners per depth.
     off: [[Vec3; 8]; 17],
     zoff: [(f32, f32); 17],
+    /// Camera-frame offsets of the centres of a depth-15 node's 8 voxels.
+    coff: [Vec3; 8],
     setup: Setup,
     /// Global maximum depth reached by any ray or endpoint.
     dmax_all: f32,
+    /// The view computed by the last `classify` at depth 15.
+    last: Option<(Key, BoxView)>,
 }
 
 impl<'a> ProjSweep<'a> {
@@ -543,11 +567,17 @@ impl<'a> ProjSweep<'a> {
             }
             zoff[d] = (lo, hi);
         }
+        let r16 = grid.resolution() as f32;
+        let mut coff = [Vec3::zeros(); 8];
+        for (j, c) in coff.iter_mut().enumerate() {
+            let h = |bit: usize| if j & bit != 0 { 1.5 * r16 } else { 0.5 * r16 };
+            *c = rt * Vec3::new(h(1), h(2), h(4));
+        }
         let top = lay.levels;
         let dmax_all = if top == 0 {
             let mut m = 0.0f32;
             for i in 0..lay.n {
-                m = m.max(f(w, ZF * lay.n + i)).max(f(w, ZE * lay.n + i));
+                m = m.max(f(w, REC * lay.n + RECW * i + ZF)).max(f(w, ZE_ARR * lay.n + i));
             }
             m
         } else {
@@ -563,8 +593,10 @@ impl<'a> ProjSweep<'a> {
             res: grid.resolution(),
             off,
             zoff,
+            coff,
             setup,
             dmax_all,
+            last: None,
         }
     }
 
@@ -627,10 +659,11 @@ impl<'a> ProjSweep<'a> {
         let (umin, umax, vmin, vmax) = (umin - pad, umax + pad, vmin - pad, vmax + pad);
         let (wm, hm) = ((self.lay.w - 1) as f32, (self.lay.h - 1) as f32);
         let inside = zmin >= NEAR && umin >= 0.0 && vmin >= 0.0 && umax <= wm && vmax <= hm;
-        let u0 = libm::ceilf(umin.max(0.0)) as i32;
-        let u1 = libm::floorf(umax.min(wm)) as i32;
-        let v0 = libm::ceilf(vmin.max(0.0)) as i32;
-        let v1 = libm::floorf(vmax.min(hm)) as i32;
+        if !(umax >= 0.0 && vmax >= 0.0 && umin <= wm && vmin <= hm) {
+            return None;
+        }
+        let (u0, u1) = (ceil_nonneg(umin.max(0.0)), umax.min(wm) as i32);
+        let (v0, v1) = (ceil_nonneg(vmin.max(0.0)), vmax.min(hm) as i32);
         if u0 > u1 || v0 > v1 {
             return None;
         }
@@ -657,12 +690,12 @@ impl<'a> ProjSweep<'a> {
     }
 
     /// (min free depth, max depth, max spacing) over a pixel rectangle,
-    /// from up to 2×2 pyramid cells covering it.
+    /// from up to 4×4 pyramid cells covering it.
     #[inline]
     fn query(&self, b: &BoxView) -> (f32, f32, f32) {
         let (u0, u1, v0, v1) = (b.u0 as usize, b.u1 as usize, b.v0 as usize, b.v1 as usize);
         let mut l = 0usize;
-        while (u1 >> l) - (u0 >> l) > 1 || (v1 >> l) - (v0 >> l) > 1 {
+        while (u1 >> l) - (u0 >> l) > 3 || (v1 >> l) - (v0 >> l) > 3 {
             l += 1;
         }
         let n = self.lay.n;
@@ -673,9 +706,9 @@ impl<'a> ProjSweep<'a> {
             for x in (u0 >> l)..=(u1 >> l) {
                 if l == 0 {
                     let i = y * self.lay.w + x;
-                    let zf = f(self.w, ZF * n + i);
+                    let zf = f(self.w, REC * n + RECW * i + ZF);
                     mn = mn.min(zf);
-                    mx = mx.max(zf).max(f(self.w, ZE * n + i));
+                    mx = mx.max(zf).max(f(self.w, ZE_ARR * n + i));
                     sp = sp.max(f(self.w, SP * n + i));
                 } else {
                     let j = self.lay.pyr[l] + 3 * (y * self.lay.dims[l].0 + x);
@@ -692,20 +725,23 @@ impl<'a> ProjSweep<'a> {
     /// before its end.
     #[inline(always)]
     fn crosses(&self, i: usize, b: &BoxView) -> bool {
-        let n = self.lay.n;
-        if self.w[ZF * n + i] == 0 {
+        self.crosses_box(i, b.lo, b.size)
+    }
+
+    /// As [`Self::crosses`] for the box `[lo, lo + size]` (relative to the sensor).
+    #[inline(always)]
+    fn crosses_box(&self, i: usize, lo: [f32; 3], size: f32) -> bool {
+        let o = REC * self.lay.n + RECW * i;
+        let r = &self.w[o..o + RECW];
+        if r[ZF] == 0 {
             return false;
         }
-        let inv = [
-            f(self.w, IX * n + i),
-            f(self.w, IY * n + i),
-            f(self.w, IZ * n + i),
-        ];
+        let inv = [f32::from_bits(r[IX]), f32::from_bits(r[IY]), f32::from_bits(r[IZ])];
         let mut tin = 0.0f32;
         let mut tout = f32::MAX;
-        for (lo, inv) in b.lo.iter().zip(inv) {
+        for (lo, inv) in lo.iter().zip(inv) {
             let t1 = lo * inv;
-            let t2 = (lo + b.size) * inv;
+            let t2 = (lo + size) * inv;
             tin = tin.max(t1.min(t2));
             tout = tout.min(t1.max(t2));
         }
@@ -715,9 +751,9 @@ impl<'a> ProjSweep<'a> {
     #[inline(always)]
     fn endpoint_in(&self, i: usize, key: Key) -> bool {
         let n = self.lay.n;
-        let k1 = self.w[K1 * n + i];
+        let k1 = self.w[REC * n + RECW * i + K1];
         k1 >> 16 != 0
-            && self.w[K0 * n + i] == u32::from(key.0[0]) | (u32::from(key.0[1]) << 16)
+            && self.w[REC * n + RECW * i + K0] == u32::from(key.0[0]) | (u32::from(key.0[1]) << 16)
             && (k1 & 0xFFFF) == u32::from(key.0[2])
     }
 
@@ -741,7 +777,7 @@ impl<'a> ProjSweep<'a> {
         let w = self.lay.w;
         if hint & NO_ENDPOINT != 0 || b.zmax < mn {
             // Only a crossing ray is needed: try the pixel nearest the centre.
-            let (cu, cv) = (libm::roundf(b.cu) as i32, libm::roundf(b.cv) as i32);
+            let (cu, cv) = ((b.cu + 0.5) as i32, (b.cv + 0.5) as i32);
             if cu >= b.u0
                 && cu <= b.u1
                 && cv >= b.v0
@@ -775,7 +811,163 @@ impl<'a> ProjSweep<'a> {
     }
 }
 
+impl ProjSweep<'_> {
+    /// The eight voxels of a depth-15 node in one pass over its pixels: each
+    /// ray's segment is cut by the node's three mid-planes into the children
+    /// it passes through, in order; a child the segment leaves before its end
+    /// is free, the child holding an endpoint is occupied.
+    fn voxels(&mut self, key: Key, hint: u8, out: &mut [Verdict; 8]) {
+        *out = [Verdict::Skip; 8];
+        let b = match self.last.take() {
+            Some((k, v)) if k == key => Some(v),
+            _ => self.view(key, TREE_DEPTH - 1),
+        };
+        let Some(b) = b else {
+            return;
+        };
+        let origin_child = self
+            .setup
+            .origin_key
+            .filter(|k| k.at_depth(TREE_DEPTH - 1) == key)
+            .map(|k| k.child_index(TREE_DEPTH - 1));
+        if origin_child.is_some() || (b.u1 - b.u0 + 1) * (b.v1 - b.v0 + 1) > BATCH_MAX_PIXELS {
+            for (j, o) in out.iter_mut().enumerate() {
+                *o = self.voxel(key.child(j, TREE_DEPTH - 1), hint);
+            }
+            return;
+        }
+        let (n, w) = (self.lay.n, self.lay.w);
+        let half = 0.5 * b.size;
+        let lo = b.lo;
+        let hi = [lo[0] + b.size, lo[1] + b.size, lo[2] + b.size];
+        let mid = [lo[0] + half, lo[1] + half, lo[2] + half];
+        let (kx, ky, kz) = (u32::from(key.0[0]), u32::from(key.0[1]), u32::from(key.0[2]));
+        let mut free = 0u8;
+        let mut hit = 0u8;
+        let only_free = hint & NO_ENDPOINT != 0;
+        if only_free {
+            // Each voxel needs one witness ray: try the pixel nearest its centre.
+            let base_cam = self.rt * Vec3::new(lo[0], lo[1], lo[2]);
+            let vs = half;
+            for j in 0..8 {
+                let cc = base_cam + self.coff[j];
+                if !(cc.z > NEAR) {
+                    continue;
+                }
+                let (pu, pv) = to_pixel(&self.k, cc.x / cc.z, cc.y / cc.z);
+                let (iu, iv) = ((pu + 0.5) as i32, (pv + 0.5) as i32);
+                if pu < -0.5 || pv < -0.5 || iu < b.u0 || iu > b.u1 || iv < b.v0 || iv > b.v1 {
+                    continue;
+                }
+                let clo = [
+                    if j & 1 != 0 { mid[0] } else { lo[0] },
+                    if j & 2 != 0 { mid[1] } else { lo[1] },
+                    if j & 4 != 0 { mid[2] } else { lo[2] },
+                ];
+                if self.crosses_box(iv as usize * w + iu as usize, clo, vs) {
+                    free |= 1 << j;
+                }
+            }
+            if free == 0xFF {
+                *out = [Verdict::Miss; 8];
+                return;
+            }
+        }
+        let base = REC * n;
+        'rows: for v in b.v0..=b.v1 {
+            let row = base + RECW * (v as usize * w);
+            for u in b.u0..=b.u1 {
+                let o = row + RECW * u as usize;
+                let r = &self.w[o..o + RECW];
+                let k1 = r[K1];
+                if k1 >> 16 != 0 {
+                    let k0 = r[K0];
+                    let (x, y, z) = (k0 & 0xFFFF, k0 >> 16, k1 & 0xFFFF);
+                    if (x & !1) == kx && (y & !1) == ky && (z & !1) == kz {
+                        hit |= 1 << ((x & 1) | ((y & 1) << 1) | ((z & 1) << 2));
+                    }
+                }
+                // The free part of the ray ends before the box's nearest depth
+                // (or there is no ray): it cannot cross the box.
+                if !(f32::from_bits(r[ZF]) > b.zmin) {
+                    continue;
+                }
+                let inv = [f32::from_bits(r[IX]), f32::from_bits(r[IY]), f32::from_bits(r[IZ])];
+                let mut tin = 0.0f32;
+                let mut tout = f32::MAX;
+                let mut tm = [0.0f32; 3];
+                for a in 0..3 {
+                    let t1 = lo[a] * inv[a];
+                    let t2 = hi[a] * inv[a];
+                    tin = tin.max(t1.min(t2));
+                    tout = tout.min(t1.max(t2));
+                    tm[a] = mid[a] * inv[a];
+                }
+                if !(tin < tout) || tin >= 1.0 {
+                    continue;
+                }
+                // Child at entry, then the mid-plane crossings inside the box in order.
+                let mut c = 0usize;
+                let mut ev = [(f32::MAX, 0usize); 3];
+                let mut ne = 0;
+                for a in 0..3 {
+                    if (tm[a] <= tin) == (inv[a] > 0.0) {
+                        c |= 1 << a;
+                    }
+                    if tm[a] > tin && tm[a] < tout {
+                        ev[ne] = (tm[a], a);
+                        ne += 1;
+                    }
+                }
+                if ne > 1 {
+                    if ev[1].0 < ev[0].0 {
+                        ev.swap(0, 1);
+                    }
+                    if ne > 2 {
+                        if ev[2].0 < ev[1].0 {
+                            ev.swap(1, 2);
+                        }
+                        if ev[1].0 < ev[0].0 {
+                            ev.swap(0, 1);
+                        }
+                    }
+                }
+                let mut t0 = tin;
+                for &(t, a) in &ev[..ne] {
+                    if t > 1.0 {
+                        break;
+                    }
+                    if t > t0 {
+                        free |= 1 << c;
+                    }
+                    c ^= 1 << a;
+                    t0 = t;
+                }
+                if tout <= 1.0 && tout > t0 {
+                    free |= 1 << c;
+                }
+                if only_free && free == 0xFF {
+                    break 'rows;
+                }
+            }
+        }
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = if hit & (1 << j) != 0 {
+                Verdict::Hit
+            } else if free & (1 << j) != 0 {
+                Verdict::Miss
+            } else {
+                Verdict::Skip
+            };
+        }
+    }
+}
+
 impl Sweep for ProjSweep<'_> {
+    fn classify_voxels(&mut self, key: Key, hint: u8, out: &mut [Verdict; 8]) {
+        self.voxels(key, hint, out);
+    }
+
     fn classify(&mut self, key: Key, depth: u8, hint: u8) -> Verdict {
         if depth == TREE_DEPTH {
             return self.voxel(key, hint);
@@ -790,6 +982,9 @@ impl Sweep for ProjSweep<'_> {
         let in_front = b.zmax < mn;
         if in_front && b.inside && (self.res as f32) >= DENSITY * sp * b.zmax {
             return Verdict::Miss;
+        }
+        if depth + 1 == TREE_DEPTH {
+            self.last = Some((key, b));
         }
         Verdict::Split(if in_front { hint | NO_ENDPOINT } else { hint })
     }

@@ -55,7 +55,7 @@ pub fn ray_keys<F: FnMut(Key)>(grid: &Grid, origin: &Vec3, end: &Vec3, mut visit
     let mut step = [0i32; 3];
     let mut tmax = [f64::MAX; 3];
     let mut tdelta = [f64::MAX; 3];
-    let mut cur = ko.0;
+    let cur = ko.0;
     for i in 0..3 {
         step[i] = if dir[i] > 0.0 {
             1
@@ -75,25 +75,36 @@ pub fn ray_keys<F: FnMut(Key)>(grid: &Grid, origin: &Vec3, end: &Vec3, mut visit
     let manhattan: u32 = (0..3)
         .map(|i| (i32::from(ke.0[i]) - i32::from(ko.0[i])).unsigned_abs())
         .sum();
+    // OctoMap's loop in scalar registers, without data-dependent branches:
+    // the axis of the next step is the arg-min of tMax with OctoMap's
+    // tie-breaking (`t0 < t1 ? (t0 < t2 ? 0 : 2) : (t1 < t2 ? 1 : 2)`), and
+    // the distance tested after a step is that same minimum.
+    let (mut t0, mut t1, mut t2) = (tmax[0], tmax[1], tmax[2]);
+    let (d0, d1, d2) = (tdelta[0], tdelta[1], tdelta[2]);
+    let (s0, s1, s2) = (step[0] as u16, step[1] as u16, step[2] as u16);
+    let (mut x, mut y, mut z) = (cur[0], cur[1], cur[2]);
+    let [ex, ey, ez] = ke.0;
+    let mut a = t0 < t1;
+    let mut c = (if a { t0 } else { t1 }) < t2;
     for _ in 0..manhattan + 8 {
-        let dim = if tmax[0] < tmax[1] {
-            if tmax[0] < tmax[2] { 0 } else { 2 }
-        } else if tmax[1] < tmax[2] {
-            1
-        } else {
-            2
-        };
-        cur[dim] = (i32::from(cur[dim]) + step[dim]) as u16;
-        tmax[dim] += tdelta[dim];
-        if cur == ke.0 {
+        let (is0, is1, is2) = (a & c, !a & c, !c);
+        x = x.wrapping_add(if is0 { s0 } else { 0 });
+        y = y.wrapping_add(if is1 { s1 } else { 0 });
+        z = z.wrapping_add(if is2 { s2 } else { 0 });
+        t0 += if is0 { d0 } else { 0.0 };
+        t1 += if is1 { d1 } else { 0.0 };
+        t2 += if is2 { d2 } else { 0.0 };
+        if (x == ex) & (y == ey) & (z == ez) {
             break;
         }
-        let m01 = if tmax[1] < tmax[0] { tmax[1] } else { tmax[0] };
-        let dist = if tmax[2] < m01 { tmax[2] } else { m01 };
+        a = t0 < t1;
+        let m01 = if a { t0 } else { t1 };
+        c = m01 < t2;
+        let dist = if c { m01 } else { t2 };
         if dist > len {
             break;
         }
-        visit(Key(cur));
+        visit(Key([x, y, z]));
     }
     true
 }

@@ -250,6 +250,15 @@ pub(crate) trait Sweep {
     /// Classifies the node at `depth` whose minimum-corner key is `key`; at
     /// depth 16 it must not return `Split`.
     fn classify(&mut self, key: Key, depth: u8, hint: u8) -> Verdict;
+
+    /// Classifies the eight voxels of the depth-15 node `key` at once (after
+    /// `classify(key, 15, _)` returned `Split(hint)`); `out[j]` is child `j`'s
+    /// verdict, never `Split`.
+    fn classify_voxels(&mut self, key: Key, hint: u8, out: &mut [Verdict; 8]) {
+        for (j, o) in out.iter_mut().enumerate() {
+            *o = self.classify(key.child(j, TREE_DEPTH - 1), TREE_DEPTH, hint);
+        }
+    }
 }
 
 /// Voxels updated by a sweep so far.
@@ -524,31 +533,38 @@ impl<'p> Ctx<'p> {
                 count.occupied_voxels += c * c * c;
                 Ok(())
             }
+            Verdict::Split(h) if d + 1 == TREE_DEPTH => {
+                let mut v = [Verdict::Skip; 8];
+                sw.classify_voxels(key, h, &mut v);
+                if v.iter().all(|x| *x == Verdict::Skip) {
+                    return Ok(());
+                }
+                let b = self.ensure_children(s, d)?;
+                for (j, verdict) in v.iter().enumerate() {
+                    let delta = match verdict {
+                        Verdict::Miss => {
+                            count.free_voxels += 1;
+                            self.lo.miss
+                        }
+                        Verdict::Hit => {
+                            count.occupied_voxels += 1;
+                            self.lo.hit
+                        }
+                        _ => continue,
+                    };
+                    let v = self.lo.update(known(leaf_bits(self.n, b, j)), delta);
+                    set_leaf_bits(self.n, b, j, v.to_bits());
+                }
+                self.canonicalize(s, d);
+                Ok(())
+            }
             Verdict::Split(h) => {
                 let b = self.ensure_children(s, d)?;
                 let mut r = Ok(());
-                if d + 1 == TREE_DEPTH {
-                    for j in 0..8 {
-                        let delta = match sw.classify(key.child(j, d), TREE_DEPTH, h) {
-                            Verdict::Miss => {
-                                count.free_voxels += 1;
-                                self.lo.miss
-                            }
-                            Verdict::Hit => {
-                                count.occupied_voxels += 1;
-                                self.lo.hit
-                            }
-                            _ => continue,
-                        };
-                        let v = self.lo.update(known(leaf_bits(self.n, b, j)), delta);
-                        set_leaf_bits(self.n, b, j, v.to_bits());
-                    }
-                } else {
-                    for j in 0..8 {
-                        r = self.sweep_node(b + j as u32, d + 1, key.child(j, d), h, sw, count);
-                        if r.is_err() {
-                            break;
-                        }
+                for j in 0..8 {
+                    r = self.sweep_node(b + j as u32, d + 1, key.child(j, d), h, sw, count);
+                    if r.is_err() {
+                        break;
                     }
                 }
                 self.canonicalize(s, d);

@@ -45,41 +45,40 @@ struct Timing {
     first_ms: f64,
     best_ms: f64,
     median_ms: f64,
+    median_wall_ms: f64,
     nodes: usize,
     bytes: usize,
     free: u64,
     occupied: u64,
 }
 
-fn time_integrator(
-    m: &mut Mapper,
-    frame: &DepthFrame<'_>,
-    kind: IntegratorKind,
-    runs: usize,
-) -> Result<Timing> {
+fn time_integrator(m: &mut Mapper, frame: &DepthFrame<'_>, kind: IntegratorKind, runs: usize) -> Result<Timing> {
     let opts = ScanOptions::default();
-    let mut times = Vec::new();
+    let mut cpu = Vec::new();
+    let mut wall = Vec::new();
     let mut last = None;
     for _ in 0..runs.max(1) {
         m.tree.clear();
-        let (r, ms) = m
+        let t = m
             .integrate(frame, kind, &opts)
             .map_err(|e| anyhow!("{kind:?} integration failed: {e}"))?;
-        times.push(ms);
-        last = Some(r);
+        cpu.push(t.cpu_ms);
+        wall.push(t.wall_ms);
+        last = Some(t.report);
     }
-    let first_ms = times[0];
-    let mut rest: Vec<f64> = if times.len() > 1 {
-        times[1..].to_vec()
-    } else {
-        times.clone()
-    };
+    let first_ms = cpu[0];
+    // The first run builds the camera's ray table; report it apart.
+    let skip = usize::from(cpu.len() > 1);
+    let mut rest = cpu[skip..].to_vec();
     rest.sort_by(|x, y| x.total_cmp(y));
+    let mut rest_wall = wall[skip..].to_vec();
+    rest_wall.sort_by(|x, y| x.total_cmp(y));
     let r = last.ok_or_else(|| anyhow!("no run"))?;
     Ok(Timing {
         first_ms,
         best_ms: rest[0],
         median_ms: rest[rest.len() / 2],
+        median_wall_ms: rest_wall[rest_wall.len() / 2],
         nodes: m.tree.num_nodes(),
         bytes: m.tree.bytes_used(),
         free: r.free_voxels,
@@ -109,7 +108,8 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
     if a.json {
         let t = |x: &Timing| {
             serde_json::json!({
-                "first_ms": x.first_ms, "best_ms": x.best_ms, "median_ms": x.median_ms,
+                "first_cpu_ms": x.first_ms, "best_cpu_ms": x.best_ms, "median_cpu_ms": x.median_ms,
+                "median_wall_ms": x.median_wall_ms,
                 "nodes": x.nodes, "bytes": x.bytes,
                 "free_voxel_updates": x.free, "occupied_voxel_updates": x.occupied,
                 "speedup_vs_octomap": a.octomap_ms / x.median_ms,
@@ -147,7 +147,8 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
         return Ok(());
     }
     println!(
-        "bench map: box-on-table, {}x{} ({} rays), {} mm voxels, one thread, integration call only",
+        "bench map: box-on-table, {}x{} ({} rays), {} mm voxels, one thread, integration call only; \
+         times are this thread's CPU time (wall time in brackets; the machine may be shared)",
         k.width,
         k.height,
         k.pixel_count(),
@@ -158,9 +159,10 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
     );
     let line = |name: &str, x: &Timing| {
         println!(
-            "  {name:<11} median {:>8.1} ms (best {:>8.1}, first {:>8.1})  {:>6.1}x OctoMap  \
+            "  {name:<11} median {:>8.1} ms [{:>8.1}] (best {:>8.1}, first {:>8.1})  {:>6.1}x OctoMap  \
              {:>8} nodes  {:>9} bytes = {:.3}x OctoMap  ({} free + {} occupied voxel updates)",
             x.median_ms,
+            x.median_wall_ms,
             x.best_ms,
             x.first_ms,
             a.octomap_ms / x.median_ms,

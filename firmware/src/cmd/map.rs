@@ -6,6 +6,8 @@ use std::io::Write;
 use std::path::PathBuf;
 use std::time::Instant;
 
+use cpu_time::ThreadTime;
+
 use anyhow::{Context, Result, anyhow, bail};
 use gazegrasp_core::depth::DepthFrame;
 use gazegrasp_core::octree::{
@@ -56,6 +58,17 @@ pub struct MapArgs {
     pub json: bool,
 }
 
+/// One integration and its cost.
+#[derive(Clone, Copy, Debug)]
+pub struct Timed {
+    /// What went into the map.
+    pub report: ScanReport,
+    /// Wall-clock time of the integration call, ms.
+    pub wall_ms: f64,
+    /// CPU time of this thread during the call, ms (robust to other load).
+    pub cpu_ms: f64,
+}
+
 /// The map plus the integrators' scratch, allocated once and reused.
 pub struct Mapper {
     /// The map.
@@ -81,31 +94,30 @@ impl Mapper {
         })
     }
 
-    /// Integrates one frame; returns the report and the time of the
-    /// integration call alone, in milliseconds.
+    /// Integrates one frame, timing the integration call alone.
     pub fn integrate(
         &mut self,
         frame: &DepthFrame<'_>,
         kind: IntegratorKind,
         opts: &ScanOptions,
-    ) -> Result<(ScanReport, f64), IntegrateError> {
-        match kind {
-            IntegratorKind::Raycast => {
-                let t0 = Instant::now();
-                let r = self.raycast.integrate_frame(&mut self.tree, frame, opts)?;
-                Ok((r, t0.elapsed().as_secs_f64() * 1e3))
-            }
+    ) -> Result<Timed, IntegrateError> {
+        let (wall, cpu) = (Instant::now(), ThreadTime::now());
+        let report = match kind {
+            IntegratorKind::Raycast => self.raycast.integrate_frame(&mut self.tree, frame, opts)?,
             IntegratorKind::Projective => {
                 let need = ProjectiveIntegrator::<Vec<u32>>::scratch_words(&frame.intrinsics);
                 let pi = match &mut self.projective {
                     Some(p) if p.scratch_len() >= need => p,
                     slot => slot.insert(ProjectiveIntegrator::new(vec![0u32; need])),
                 };
-                let t0 = Instant::now();
-                let r = pi.integrate(&mut self.tree, frame, opts)?;
-                Ok((r, t0.elapsed().as_secs_f64() * 1e3))
+                pi.integrate(&mut self.tree, frame, opts)?
             }
-        }
+        };
+        Ok(Timed {
+            report,
+            wall_ms: wall.elapsed().as_secs_f64() * 1e3,
+            cpu_ms: cpu.elapsed().as_secs_f64() * 1e3,
+        })
     }
 }
 
@@ -128,9 +140,10 @@ pub fn run(a: &MapArgs) -> Result<()> {
         .collect::<Result<Vec<_>>>()?;
     let mut m = Mapper::new(a.resolution, a.pool_mib, a.scratch_mib)?;
     let mut total_ms = 0.0;
+    let mut total_cpu_ms = 0.0;
     for (dir, scan) in a.scans.iter().zip(&scans) {
         let frame = scan.frame()?;
-        let (report, ms) = match m.integrate(&frame, a.integrator, &opts) {
+        let t = match m.integrate(&frame, a.integrator, &opts) {
             Ok(x) => x,
             Err(IntegrateError::OutOfNodes { integrated }) => bail!(
                 "octree node pool ({} MiB) exhausted while integrating {}: {} free and {} occupied \
@@ -142,7 +155,9 @@ pub fn run(a: &MapArgs) -> Result<()> {
             ),
             Err(e) => bail!("cannot integrate {}: {e}", dir.display()),
         };
+        let (report, ms) = (t.report, t.wall_ms);
         total_ms += ms;
+        total_cpu_ms += t.cpu_ms;
         let nodes = m.tree.num_nodes();
         let bytes = m.tree.bytes_used();
         if a.json {
@@ -151,6 +166,7 @@ pub fn run(a: &MapArgs) -> Result<()> {
                 serde_json::json!({
                     "scan": dir.display().to_string(),
                     "integrate_ms": round3(ms),
+                    "integrate_cpu_ms": round3(t.cpu_ms),
                     "nodes": nodes,
                     "bytes": bytes,
                     "free_voxels": report.free_voxels,
@@ -159,9 +175,10 @@ pub fn run(a: &MapArgs) -> Result<()> {
             );
         } else {
             println!(
-                "{}: {:.1} ms, {} free / {} occupied voxel updates, map {} nodes, {} bytes",
+                "{}: {:.1} ms ({:.1} ms CPU), {} free / {} occupied voxel updates, map {} nodes, {} bytes",
                 dir.display(),
                 ms,
+                t.cpu_ms,
                 report.free_voxels,
                 report.occupied_voxels,
                 nodes,
@@ -191,6 +208,7 @@ pub fn run(a: &MapArgs) -> Result<()> {
             "integrator": format!("{:?}", a.integrator).to_lowercase(),
             "resolution": a.resolution,
             "integrate_ms": round3(total_ms),
+            "integrate_cpu_ms": round3(total_cpu_ms),
             "nodes": m.tree.num_nodes(),
             "leaves": m.tree.num_leaves(),
             "bytes": m.tree.bytes_used(),
