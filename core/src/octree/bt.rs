@@ -540,3 +540,182 @@ impl From<OctreeError> for BtError {
         BtError::OutOfNodes
     }
 }
+
+#[cfg(test)]
+mod tests {
+    extern crate std;
+    use super::super::{Key, Occupancy, OctreeConfig, compare};
+    use super::*;
+    use std::string::String;
+    use std::vec;
+    use std::vec::Vec;
+
+    fn tree(nodes: usize, res: f64) -> Octree<Vec<Node>> {
+        Octree::new(vec![Node::EMPTY; nodes], OctreeConfig::new(res)).unwrap()
+    }
+
+    fn bytes(t: &Octree<Vec<Node>>) -> Vec<u8> {
+        let mut out = Vec::new();
+        write_bt(t, |b: &[u8]| {
+            out.extend_from_slice(b);
+            Ok::<(), ()>(())
+        })
+        .unwrap();
+        out
+    }
+
+    fn g6(x: f64) -> String {
+        let mut l = Line::new();
+        write_g6(&mut l, x).unwrap();
+        String::from(core::str::from_utf8(l.bytes()).unwrap())
+    }
+
+    #[test]
+    fn resolution_is_printed_like_a_cpp_ostream() {
+        for (x, s) in [
+            (0.0025, "0.0025"),
+            (0.01, "0.01"),
+            (0.1, "0.1"),
+            (1.0, "1"),
+            (0.05, "0.05"),
+            (0.001, "0.001"),
+            (0.0001, "0.0001"),
+            (1e-5, "1e-05"),
+            (0.000123456789, "0.000123457"),
+            (123456.0, "123456"),
+            (1234567.0, "1.23457e+06"),
+            (0.3333333333, "0.333333"),
+            (2.5, "2.5"),
+        ] {
+            assert_eq!(g6(x), s, "{x}");
+        }
+    }
+
+    #[test]
+    fn empty_map_round_trips() {
+        let t = tree(64, 0.05);
+        let b = bytes(&t);
+        let text = core::str::from_utf8(&b).unwrap();
+        assert!(text.starts_with(BT_MAGIC));
+        assert!(text.contains("\nid OcTree\nsize 0\nres 0.05\ndata\n"));
+        let mut u = tree(64, 0.1);
+        u.integrate(Key::new(1, 2, 3), true).unwrap_or(0.0);
+        let h = read_bt(&mut u, &b).unwrap();
+        assert_eq!((h.size, h.resolution), (0, 0.05));
+        assert!(u.is_empty());
+        assert_eq!(u.resolution(), 0.05);
+    }
+
+    /// A map with many different values written and read back classifies
+    /// every voxel as before; writing the result again is byte-identical.
+    #[test]
+    fn bt_round_trip_keeps_every_voxel_class() {
+        let mut rng = crate::rng::Prng::new(21);
+        let mut t = tree(400_000, 0.01);
+        for _ in 0..30_000 {
+            let k = Key::new(
+                32000 + rng.below(40) as u16,
+                32000 + rng.below(40) as u16,
+                32000 + rng.below(40) as u16,
+            );
+            t.integrate(k, rng.below(4) == 0).unwrap();
+        }
+        let b1 = bytes(&t);
+        let mut u = tree(400_000, 0.5);
+        let h = read_bt(&mut u, &b1).unwrap();
+        assert_eq!(h.size as usize, u.num_nodes());
+        assert_eq!(h.size, bt_node_count(&t));
+        let c = compare(&t, &u).unwrap();
+        assert_eq!(c.agreeing(), c.touched(), "{c:?}");
+        assert!(c.both_free > 0 && c.both_occupied > 0);
+        assert_eq!(bytes(&u), b1);
+    }
+
+    /// OctoMap's `prune()` after the maximum-likelihood conversion stops at
+    /// the first depth (from 15 up) where nothing merged: eight free depth-15
+    /// leaves of different values under one node stay eight in the file.
+    #[test]
+    fn writer_follows_octomaps_prune_early_stop() {
+        let mut t = tree(10_000, 0.01);
+        let base = Key::new(20000, 20000, 20000).at_depth(14);
+        for j in 0..8 {
+            let n15 = base.child(j, 14);
+            for i in 0..8 {
+                // j + 1 misses: eight different free values, one per depth-15 node.
+                for _ in 0..=j {
+                    t.integrate(n15.child(i, 15), false).unwrap();
+                }
+            }
+        }
+        assert_eq!(t.num_nodes(), 15 + 8);
+        assert!(t.leaves().all(|l| l.depth == 15));
+        // Nothing merges at depth 15, so OctoMap stops: 23 nodes in the file.
+        assert_eq!(bt_node_count(&t), 23);
+        let mut u = tree(10_000, 0.01);
+        read_bt(&mut u, &bytes(&t)).unwrap();
+        assert_eq!(u.num_nodes(), 23);
+        // One depth-15 node with voxels of two different free values merges at
+        // 15 in the ML view; then the loop goes on and depth 14 merges too.
+        let extra = base.child(0, 14).child(0, 15);
+        t.integrate(extra, false).unwrap();
+        assert_eq!(t.num_nodes(), 15 + 8 + 8);
+        assert_eq!(bt_node_count(&t), 15);
+        let mut v = tree(10_000, 0.01);
+        read_bt(&mut v, &bytes(&t)).unwrap();
+        assert_eq!(v.num_nodes(), 15);
+        assert_eq!(v.search(base).map(|l| l.depth), Some(14));
+        assert_eq!(v.occupancy(extra), Occupancy::Free);
+    }
+
+    fn header(size: u64, res: &str, id: &str) -> Vec<u8> {
+        let mut v = Vec::new();
+        v.extend_from_slice(BT_MAGIC.as_bytes());
+        v.extend_from_slice(b"\n# comment\n#\n");
+        v.extend_from_slice(std::format!("id {id}\nsize {size}\nres {res}\ndata\n").as_bytes());
+        v
+    }
+
+    #[test]
+    fn malformed_files_are_errors_and_leave_the_tree_empty() {
+        let mut t = tree(1000, 0.01);
+        assert_eq!(read_bt(&mut t, b"hello\n"), Err(BtError::NotBt));
+        assert_eq!(read_bt(&mut t, b""), Err(BtError::NotBt));
+        let mut no_data = Vec::from(BT_MAGIC.as_bytes());
+        no_data.extend_from_slice(b"\nid OcTree\nsize 3\nres 0.1\n");
+        assert_eq!(read_bt(&mut t, &no_data), Err(BtError::BadHeader));
+        assert_eq!(read_bt(&mut t, &header(1, "0.1", "ColorOcTree")), Err(BtError::UnsupportedType));
+        assert_eq!(read_bt(&mut t, &header(1, "-1", "OcTree")), Err(BtError::BadResolution));
+        assert_eq!(read_bt(&mut t, &header(1, "abc", "OcTree")), Err(BtError::BadResolution));
+        // Truncated: the root says child 0 is inner, then the data ends.
+        let mut tr = header(2, "0.1", "OcTree");
+        tr.extend_from_slice(&[0b11, 0]);
+        assert_eq!(read_bt(&mut t, &tr), Err(BtError::Truncated));
+        assert!(t.is_empty());
+        // Size mismatch: root with one free leaf child is 2 nodes, not 5.
+        let mut sm = header(5, "0.1", "OcTree");
+        sm.extend_from_slice(&[0b01, 0]);
+        assert_eq!(read_bt(&mut t, &sm), Err(BtError::SizeMismatch { header: 5, read: 2 }));
+        assert!(t.is_empty());
+        let mut ok = header(2, "0.1", "OcTree");
+        ok.extend_from_slice(&[0b01, 0]);
+        read_bt(&mut t, &ok).unwrap();
+        assert_eq!(t.num_nodes(), 2);
+        assert_eq!(t.occupancy(Key::new(0, 0, 0)), Occupancy::Free);
+        assert_eq!(t.search(Key::new(0, 0, 0)).unwrap().depth, 1);
+        // Seventeen nested inner levels: deeper than the tree.
+        let mut deep = header(1, "0.1", "OcTree");
+        for _ in 0..17 {
+            deep.extend_from_slice(&[0b11, 0]);
+        }
+        assert_eq!(read_bt(&mut t, &deep), Err(BtError::TooDeep));
+        assert!(t.is_empty());
+        // A pool too small for the file.
+        let mut big = tree(200_000, 0.01);
+        for i in 0..200u16 {
+            big.integrate(Key::new(i * 300, i * 7, 40000 - i * 3), true).unwrap();
+        }
+        let mut small = tree(200, 0.01);
+        assert_eq!(read_bt(&mut small, &bytes(&big)), Err(BtError::OutOfNodes));
+        assert!(small.is_empty());
+    }
+}

@@ -822,14 +822,19 @@ impl ProjSweep<'_> {
             Some((k, v)) if k == key => Some(v),
             _ => self.view(key, TREE_DEPTH - 1),
         };
-        let Some(b) = b else {
-            return;
-        };
         let origin_child = self
             .setup
             .origin_key
             .filter(|k| k.at_depth(TREE_DEPTH - 1) == key)
             .map(|k| k.child_index(TREE_DEPTH - 1));
+        let Some(b) = b else {
+            if origin_child.is_some() {
+                for (j, o) in out.iter_mut().enumerate() {
+                    *o = self.voxel(key.child(j, TREE_DEPTH - 1), hint);
+                }
+            }
+            return;
+        };
         if origin_child.is_some() || (b.u1 - b.u0 + 1) * (b.v1 - b.v0 + 1) > BATCH_MAX_PIXELS {
             for (j, o) in out.iter_mut().enumerate() {
                 *o = self.voxel(key.child(j, TREE_DEPTH - 1), hint);
@@ -972,11 +977,14 @@ impl Sweep for ProjSweep<'_> {
         if depth == TREE_DEPTH {
             return self.voxel(key, hint);
         }
+        let holds_origin = self.setup.origin_key.is_some_and(|k| k.at_depth(depth) == key);
         let Some(b) = self.view(key, depth) else {
-            return Verdict::Skip;
+            // The sensor's voxel is free whatever its box looks like from the
+            // sensor (it may lie almost wholly behind the camera plane).
+            return if holds_origin { Verdict::Split(hint) } else { Verdict::Skip };
         };
         let (mn, mx, sp) = self.query(&b);
-        if b.zmin > mx {
+        if b.zmin > mx && !holds_origin {
             return Verdict::Skip;
         }
         let in_front = b.zmax < mn;
@@ -1054,6 +1062,8 @@ mod tests {
                 t.occupancy_at(&Vec3::new(0.9, 0.0, 0.5)),
                 Occupancy::Unknown
             );
+            // The sensor's own voxel is free (OctoMap adds it to every ray).
+            assert_eq!(t.occupancy_at(&pose.translation.vector), Occupancy::Free);
             // The plane is occupied across the view: 64 / 60 = 1.07 m wide at 1 m.
             assert_eq!(
                 t.occupancy_at(&Vec3::new(0.4, 0.3, 0.001)),

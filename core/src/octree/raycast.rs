@@ -22,7 +22,7 @@
 //! the tree is kept canonical, the result equals OctoMap's voxel by voxel and
 //! node by node. No heap, no per-scan allocation.
 
-use super::key::{Grid, Key, TREE_DEPTH, cells_per_axis};
+use super::key::{Grid, Key, cells_per_axis};
 use super::scan::{
     FramePoints, IntegrateError, PointSource, ScanOptions, ScanReport, check_frame, check_options,
     segment,
@@ -417,9 +417,6 @@ pub fn raycast_words_for(dims: [u32; 3]) -> usize {
     let b = |d: u32| (d + 2).div_ceil(4) as usize + 1;
     2 * b(dims[0]) * b(dims[1]) * b(dims[2])
 }
-
-#[allow(dead_code)]
-const _: () = assert!(TREE_DEPTH == 16);
 
 #[cfg(test)]
 mod tests {

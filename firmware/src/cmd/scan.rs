@@ -38,6 +38,9 @@ pub struct ScanArgs {
     /// it is recorded in camera.json for the simulated scenes to come).
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Decimate the image by this factor (2 = the Carmine's 320×240 mode).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub decimate: u16,
 }
 
 /// Lens distortion as stored in camera.json.
@@ -109,7 +112,7 @@ impl CameraJson {
                 p1: d.p1,
                 p2: d.p2,
             },
-            depth_unit_m: f64::from(DEPTH_UNIT_M),
+            depth_unit_m: 1e-4,
             world_from_camera: rows,
             scene: None,
             seed: None,
@@ -199,7 +202,7 @@ impl ScanDir {
         let pose = camera
             .pose()
             .with_context(|| format!("in {}", cam_path.display()))?;
-        if (camera.depth_unit_m - f64::from(DEPTH_UNIT_M)).abs() > 1e-12 {
+        if !((camera.depth_unit_m - 1e-4).abs() < 1e-10) {
             bail!(
                 "{}: depth_unit_m is {}, only {} (100 µm) is supported",
                 cam_path.display(),
@@ -308,6 +311,7 @@ pub fn run(a: &ScanArgs) -> Result<()> {
         )
     })?;
     let (k, pose) = AnalyticScene::box_on_table_view();
+    let k = k.decimated(a.decimate);
     let mut depth = vec![0u16; k.pixel_count()];
     scene.render(&k, &pose, &mut depth);
     fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;
