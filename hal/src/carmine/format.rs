@@ -42,14 +42,14 @@ pub enum DepthFormat {
 
 impl DepthFormat {
     /// Bytes needed for `pixels` values (exact for the fixed-size formats; an
-    /// upper bound for PS-compressed, whose worst case is 4 nibbles a pixel
-    /// plus a padding nibble).
+    /// upper bound for PS-compressed, whose worst case is an absolute code —
+    /// 5 nibbles — for every pixel, plus a padding nibble).
     pub fn max_encoded_len(self, pixels: usize) -> usize {
         match self {
             DepthFormat::Uncompressed16 => pixels * 2,
             DepthFormat::Packed11 => (pixels * 11).div_ceil(8),
             DepthFormat::Packed12 => (pixels * 12).div_ceil(8),
-            DepthFormat::PsCompressed => pixels * 2 + 1,
+            DepthFormat::PsCompressed => (pixels * 5).div_ceil(2),
         }
     }
 }
@@ -149,11 +149,15 @@ impl ShiftDecoder {
         *self = ShiftDecoder::new(self.format);
     }
 
-    /// True when no value is half-read (the frame may end here).
+    /// True when no value is half-read (the frame may end here). In the
+    /// packed formats fewer than 8 bits left over are the padding of the
+    /// frame's last byte (a frame whose size times the width is not a
+    /// multiple of 8 ends with them).
     pub fn at_boundary(&self) -> bool {
         match self.format {
             DepthFormat::PsCompressed => self.ps == PsState::Code,
-            _ => self.bits == 0,
+            DepthFormat::Uncompressed16 => self.bits == 0,
+            DepthFormat::Packed11 | DepthFormat::Packed12 => self.bits < 8,
         }
     }
 
@@ -290,6 +294,51 @@ mod tests {
                 assert_eq!(part, whole, "{fmt:?} split {split}");
             }
         }
+    }
+
+    #[test]
+    fn padded_packed_frames_end_at_a_boundary() {
+        // 20 values: 220 bits in 28 bytes (11-bit), 240 in 30 (12-bit) — and
+        // 21 12-bit values leave 4 bits of padding. Found by fuzzing: the
+        // assembler called such frames incomplete.
+        for (fmt, n, len) in [
+            (DepthFormat::Packed11, 20, 28),
+            (DepthFormat::Packed12, 21, 32),
+        ] {
+            let mut bytes = [0u8; 40];
+            let vals: [u16; 21] = core::array::from_fn(|i| 100 + i as u16);
+            let written = super::super::encode::encode_shifts(fmt, &vals[..n], &mut bytes).unwrap();
+            assert_eq!(written, len);
+            let mut d = ShiftDecoder::new(fmt);
+            let mut out = [0u16; 24];
+            let mut sink = ShiftSink::new(&mut out, 0);
+            d.feed(&bytes[..len], &mut sink);
+            assert_eq!(sink.pos(), n);
+            assert!(d.at_boundary(), "{fmt:?}");
+            // A whole byte of a value is not padding.
+            let mut d = ShiftDecoder::new(fmt);
+            let mut sink = ShiftSink::new(&mut out, 0);
+            d.feed(&bytes[..1], &mut sink);
+            assert_eq!(sink.pos(), 0);
+            assert!(!d.at_boundary(), "{fmt:?} one byte");
+        }
+    }
+
+    #[test]
+    fn max_encoded_len_holds_the_worst_ps_stream() {
+        // Found by fuzzing: jumps of more than 64 between neighbours make
+        // every pixel an absolute code (5 nibbles), more than the old bound
+        // of 4 nibbles a pixel plus one.
+        let vals: [u16; 7] = [100, 1000, 100, 1000, 100, 1000, 100];
+        let fmt = DepthFormat::PsCompressed;
+        let bound = fmt.max_encoded_len(vals.len());
+        assert_eq!(bound, 18);
+        let mut bytes = [0u8; 18];
+        let n = super::super::encode::encode_shifts(fmt, &vals, &mut bytes).unwrap();
+        assert_eq!(n, bound, "35 nibbles and a pad");
+        let mut out = [0u16; 7];
+        assert_eq!(decode(fmt, &bytes[..n], &mut out), (7, 0));
+        assert_eq!(out, vals);
     }
 
     #[test]

@@ -343,3 +343,55 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> PacketHandler for FrameAsse
         false
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::super::encode::{encode_shifts, write_frame_packets};
+    use super::super::packet::PacketParser;
+    use super::*;
+
+    /// Feeds `wire` to an assembler of `n` pixels; the frames delivered.
+    fn frames(wire: &[u8], n: usize, format: DepthFormat) -> heapless::Vec<AssembledFrame, 4> {
+        let mut buf = [0u16; 32];
+        let mut asm: FrameAssembler<&mut [u16], 64> =
+            FrameAssembler::new(&mut buf[..n], format, IncompletePolicy::Deliver);
+        let mut parser = PacketParser::new(76);
+        let mut out = heapless::Vec::new();
+        let mut rest = wire;
+        while !rest.is_empty() {
+            let used = parser.feed(rest, &mut asm);
+            rest = &rest[used..];
+            if let Some(f) = asm.take_ready() {
+                let k = f.pixels_decoded;
+                assert_eq!(&asm.shifts()[..k], &vals(n)[..k]);
+                out.push(f).unwrap();
+            }
+        }
+        out
+    }
+
+    fn vals(n: usize) -> heapless::Vec<u16, 32> {
+        (0..n as u16).map(|i| 300 + 11 * i).collect()
+    }
+
+    #[test]
+    fn packed_frame_with_padding_bits_is_complete() {
+        // Found by fuzzing: 20 11-bit pixels end 4 bits into their last
+        // byte (31 12-bit pixels too), and the assembler called such frames
+        // incomplete.
+        for (format, n) in [(DepthFormat::Packed11, 20), (DepthFormat::Packed12, 31)] {
+            let mut payload = [0u8; 64];
+            let len = encode_shifts(format, &vals(n), &mut payload).unwrap();
+            let mut wire = [0u8; 128];
+            let w = write_frame_packets(&payload[..len], 9, 0, 16, &mut wire).unwrap();
+            let got = frames(&wire[..w.len], n, format);
+            assert_eq!(got.len(), 1, "{format:?}");
+            assert!(got[0].complete, "{format:?}: {:?}", got[0]);
+            assert_eq!(got[0].pixels_decoded, n);
+            // The same bytes for a frame one pixel larger: short, incomplete.
+            let got = frames(&wire[..w.len], n + 1, format);
+            assert_eq!(got.len(), 1);
+            assert!(!got[0].complete, "{format:?} short frame");
+        }
+    }
+}
