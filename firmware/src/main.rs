@@ -16,8 +16,12 @@ struct Cli {
 
 #[derive(Subcommand, Debug)]
 enum Command {
+    /// Run one complete grasp trial on the simulator (the default command).
+    Run(cmd::run::RunArgs),
     /// Record a grasp demonstration on its training object (.ggd file).
     Demo(cmd::demo::DemoArgs),
+    /// Build Γ from views, plan grasps, judge the best on the true geometry.
+    Grasp(cmd::grasp::GraspArgs),
     /// Render a built-in scene into a scan directory (depth.png, camera.json, points.ply).
     Scan(cmd::scan::ScanArgs),
     /// Integrate scan directories into an occupancy octree and write it as OctoMap .bt.
@@ -35,11 +39,23 @@ enum Command {
 
 #[derive(Subcommand, Debug)]
 enum BenchWhat {
+    /// Grasp planning: ≥ 300 ranked candidates on a 20 000-point cloud.
+    Grasp {
+        /// Repetitions (the median is reported).
+        #[arg(long, default_value_t = 3)]
+        runs: usize,
+        /// Print JSON lines instead of text.
+        #[arg(long)]
+        json: bool,
+    },
     /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
     Map(cmd::bench::BenchMapArgs),
     /// Back-projection, segmentation, merge and features for one 640×480 frame.
     Perception {
-        /// Repetitions (the median is reported).
+        /// Built-in scene to render from head(Ξ), or `analytic`.
+        #[arg(long, default_value = "mug1")]
+        scene: String,
+        /// Repetitions (the median and minimum are reported).
         #[arg(long, default_value_t = 20)]
         runs: usize,
         /// Print JSON instead of a table.
@@ -52,19 +68,21 @@ fn main() -> std::process::ExitCode {
     env_logger::Builder::from_env(env_logger::Env::default().default_filter_or("warn")).init();
     let cli = Cli::parse();
     let result: anyhow::Result<()> = match cli.command {
-        None => {
-            println!("gazegrasp: no command given; see --help");
-            Ok(())
-        }
+        None => cmd::run::run(&cmd::run::RunArgs::default()),
         Some(c) => match c {
+            Command::Run(a) => cmd::run::run(&a),
             Command::Demo(a) => cmd::demo::run(&a),
+            Command::Grasp(a) => cmd::grasp::run(&a),
             Command::Scan(a) => cmd::scan::run(&a),
             Command::Map(a) => cmd::map::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Bench { what } => match what {
                 BenchWhat::Map(a) => cmd::bench::run_map(&a),
-                BenchWhat::Perception { runs, json } => cmd::bench_perception::run(runs, json),
+                BenchWhat::Perception { scene, runs, json } => {
+                    cmd::bench_perception::run(&scene, runs, json)
+                }
+                BenchWhat::Grasp { runs, json } => cmd::bench_grasp::run(runs, json),
             },
         },
     };
