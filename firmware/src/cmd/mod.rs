@@ -1,8 +1,11 @@
 //! One module per subcommand.
 pub mod bench;
+pub mod bench_grasp;
 pub mod bench_perception;
 pub mod cloud;
 pub mod demo;
+pub mod grasp;
 pub mod map;
+pub mod run;
 pub mod scan;
 pub mod scenes;
