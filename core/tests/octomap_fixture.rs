@@ -26,7 +26,11 @@ fn read_ply() -> (Vec3, Vec<Vec3>) {
     for line in header.lines() {
         let t: Vec<&str> = line.split_whitespace().collect();
         if t.len() == 5 && t[0] == "comment" && t[1] == "sensor_origin" {
-            origin = Some(Vec3::new(t[2].parse().unwrap(), t[3].parse().unwrap(), t[4].parse().unwrap()));
+            origin = Some(Vec3::new(
+                t[2].parse().unwrap(),
+                t[3].parse().unwrap(),
+                t[4].parse().unwrap(),
+            ));
         }
         if t.len() == 3 && t[0] == "element" && t[1] == "vertex" {
             n = t[2].parse().unwrap();
@@ -82,7 +86,11 @@ fn read_summary(name: &str) -> Summary {
             Some("size") => s.size = t[1].parse().unwrap(),
             Some("leaves") => s.leaves = t[1].parse().unwrap(),
             Some("fnv1a64") => s.hash = u64::from_str_radix(t[1], 16).unwrap(),
-            Some("depth") => s.per_depth.push((t[1].parse().unwrap(), t[3].parse().unwrap(), t[5].parse().unwrap())),
+            Some("depth") => s.per_depth.push((
+                t[1].parse().unwrap(),
+                t[3].parse().unwrap(),
+                t[5].parse().unwrap(),
+            )),
             Some("sample") => s.samples.push(line["sample ".len()..].to_string() + "\n"),
             _ => {}
         }
@@ -98,7 +106,10 @@ fn summarise(t: &Octree<Vec<Node>>) -> (Vec<String>, u64, Vec<(u8, usize, usize)
         let k = l.key.octomap_at_depth(l.depth);
         let o = usize::from(l.log_odds >= occ);
         cnt[l.depth as usize][o] += 1;
-        lines.push(format!("{:05} {:05} {:05} {:02} {}\n", k.0[0], k.0[1], k.0[2], l.depth, o));
+        lines.push(format!(
+            "{:05} {:05} {:05} {:02} {}\n",
+            k.0[0], k.0[1], k.0[2], l.depth, o
+        ));
     }
     lines.sort();
     let mut h: u64 = 1469598103934665603;
@@ -132,7 +143,10 @@ fn check_import(bt: &str, leaves: &str) -> Octree<Vec<Node>> {
     assert_eq!(hash, want.hash, "leaf set differs from OctoMap's reading");
     // Leaves carry OctoMap's reader values: the clamping bounds.
     let m = *t.log_odds_model();
-    assert!(t.leaves().all(|l| l.log_odds == m.min || l.log_odds == m.max));
+    assert!(
+        t.leaves()
+            .all(|l| l.log_odds == m.min || l.log_odds == m.max)
+    );
     // Writing the imported map gives OctoMap's file back, byte for byte.
     assert_eq!(bt_bytes(&t), bytes);
     t
@@ -141,7 +155,10 @@ fn check_import(bt: &str, leaves: &str) -> Octree<Vec<Node>> {
 #[test]
 fn importer_reads_octomaps_file_to_the_same_leaves() {
     check_import("octomap_1cm.bt", "octomap_1cm.leaves.txt");
-    check_import("octomap_1cm_maxrange0.8.bt", "octomap_1cm_maxrange0.8.leaves.txt");
+    check_import(
+        "octomap_1cm_maxrange0.8.bt",
+        "octomap_1cm_maxrange0.8.leaves.txt",
+    );
 }
 
 fn check_raycast(max_range: Option<f64>, bt: &str) {
@@ -167,7 +184,10 @@ fn check_raycast(max_range: Option<f64>, bt: &str) {
     // Spot checks: the sensor's voxel is free, the endpoints are occupied.
     assert_eq!(ours.occupancy_at(&origin), Occupancy::Free);
     if max_range.is_none() {
-        assert!(pts.iter().all(|p| ours.occupancy_at(p) == Occupancy::Occupied));
+        assert!(
+            pts.iter()
+                .all(|p| ours.occupancy_at(p) == Occupancy::Occupied)
+        );
     }
 }
 

@@ -36,9 +36,16 @@ fn copy_scan(dir: &Path) {
 }
 
 fn assert_fails(o: &Output, needle: &str) {
-    assert!(!o.status.success(), "expected failure, got success: {}", stderr(o));
+    assert!(
+        !o.status.success(),
+        "expected failure, got success: {}",
+        stderr(o)
+    );
     let e = stderr(o);
-    assert!(e.contains(needle), "stderr {e:?} does not mention {needle:?}");
+    assert!(
+        e.contains(needle),
+        "stderr {e:?} does not mention {needle:?}"
+    );
 }
 
 #[test]
@@ -63,9 +70,19 @@ fn scan_writes_a_scan_directory() {
     // 16-bit greyscale PNG, 160×120.
     let png = std::fs::read(out.join("depth.png")).unwrap();
     assert_eq!(&png[1..4], b"PNG");
-    assert_eq!(u32::from_be_bytes([png[16], png[17], png[18], png[19]]), 160);
-    assert_eq!(u32::from_be_bytes([png[20], png[21], png[22], png[23]]), 120);
-    assert_eq!((png[24], png[25]), (16, 0), "bit depth 16, colour type greyscale");
+    assert_eq!(
+        u32::from_be_bytes([png[16], png[17], png[18], png[19]]),
+        160
+    );
+    assert_eq!(
+        u32::from_be_bytes([png[20], png[21], png[22], png[23]]),
+        120
+    );
+    assert_eq!(
+        (png[24], png[25]),
+        (16, 0),
+        "bit depth 16, colour type greyscale"
+    );
     // One point per pixel (every pixel sees the table or the cube), origin in the header.
     let ply = std::fs::read(out.join("points.ply")).unwrap();
     let end = b"end_header\n";
@@ -106,17 +123,26 @@ fn map_reproduces_octomaps_file() {
             assert!(o.status.success(), "{}", stderr(&o));
             let ours = std::fs::read(&out).unwrap();
             let theirs = std::fs::read(fixture().join(want)).unwrap();
-            assert!(ours == theirs, "{integrator} {extra:?}: .bt differs from OctoMap's {want}");
+            assert!(
+                ours == theirs,
+                "{integrator} {extra:?}: .bt differs from OctoMap's {want}"
+            );
             // JSON lines: one per scan, then the summary.
             let text = String::from_utf8(o.stdout).unwrap();
-            let lines: Vec<serde_json::Value> = text.lines().map(|l| serde_json::from_str(l).unwrap()).collect();
+            let lines: Vec<serde_json::Value> = text
+                .lines()
+                .map(|l| serde_json::from_str(l).unwrap())
+                .collect();
             assert_eq!(lines.len(), 2);
             for k in ["scan", "integrate_ms", "nodes", "bytes"] {
                 assert!(!lines[0][k].is_null(), "{k}");
             }
             let s = &lines[1]["summary"];
             assert_eq!(s["nodes"], lines[0]["nodes"]);
-            assert!(s["bytes"].as_u64().unwrap() < 8 * 64 * 1024 * 1024 / 8, "bytes in use, not capacity");
+            assert!(
+                s["bytes"].as_u64().unwrap() < 8 * 64 * 1024 * 1024 / 8,
+                "bytes in use, not capacity"
+            );
             assert_eq!(s["bt_bytes"].as_u64(), Some(theirs.len() as u64));
         }
     }
@@ -141,7 +167,11 @@ fn map_integrates_several_scans_in_order() {
     assert!(o.status.success(), "{}", stderr(&o));
     let text = String::from_utf8(o.stdout).unwrap();
     assert_eq!(text.lines().count(), 3);
-    assert!(std::fs::read(&out).unwrap().starts_with(b"# Octomap OcTree binary file\n"));
+    assert!(
+        std::fs::read(&out)
+            .unwrap()
+            .starts_with(b"# Octomap OcTree binary file\n")
+    );
     let _ = std::fs::remove_dir_all(&d);
 }
 
@@ -157,31 +187,52 @@ fn map_rejects_missing_and_malformed_input() {
     let s = d.join("s1");
     std::fs::create_dir_all(&s).unwrap();
     std::fs::copy(fixture().join("depth.png"), s.join("depth.png")).unwrap();
-    assert_fails(&run(&["map", s.to_str().unwrap(), "--out", out_s]), "camera.json");
+    assert_fails(
+        &run(&["map", s.to_str().unwrap(), "--out", out_s]),
+        "camera.json",
+    );
     // Malformed camera.json.
     std::fs::write(s.join("camera.json"), "{ \"width\": 80, ").unwrap();
-    assert_fails(&run(&["map", s.to_str().unwrap(), "--out", out_s]), "malformed");
+    assert_fails(
+        &run(&["map", s.to_str().unwrap(), "--out", out_s]),
+        "malformed",
+    );
     // A pose that is not a rigid transform.
     copy_scan(&s);
     let cam = std::fs::read_to_string(s.join("camera.json")).unwrap();
     let mut v: serde_json::Value = serde_json::from_str(&cam).unwrap();
     v["world_from_camera"][0] = serde_json::json!(3.0);
     std::fs::write(s.join("camera.json"), v.to_string()).unwrap();
-    assert_fails(&run(&["map", s.to_str().unwrap(), "--out", out_s]), "not a rotation");
+    assert_fails(
+        &run(&["map", s.to_str().unwrap(), "--out", out_s]),
+        "not a rotation",
+    );
     // Image size differs from the camera's.
     v = serde_json::from_str(&cam).unwrap();
     v["width"] = serde_json::json!(81);
     std::fs::write(s.join("camera.json"), v.to_string()).unwrap();
-    assert_fails(&run(&["map", s.to_str().unwrap(), "--out", out_s]), "camera.json says 81");
+    assert_fails(
+        &run(&["map", s.to_str().unwrap(), "--out", out_s]),
+        "camera.json says 81",
+    );
     // No depth.png; a file that is not a PNG; a truncated PNG.
     std::fs::write(s.join("camera.json"), &cam).unwrap();
     std::fs::remove_file(s.join("depth.png")).unwrap();
-    assert_fails(&run(&["map", s.to_str().unwrap(), "--out", out_s]), "depth.png");
+    assert_fails(
+        &run(&["map", s.to_str().unwrap(), "--out", out_s]),
+        "depth.png",
+    );
     std::fs::write(s.join("depth.png"), b"this is not a png").unwrap();
-    assert_fails(&run(&["map", s.to_str().unwrap(), "--out", out_s]), "not a valid PNG");
+    assert_fails(
+        &run(&["map", s.to_str().unwrap(), "--out", out_s]),
+        "not a valid PNG",
+    );
     let png = std::fs::read(fixture().join("depth.png")).unwrap();
     std::fs::write(s.join("depth.png"), &png[..png.len() / 2]).unwrap();
-    assert_fails(&run(&["map", s.to_str().unwrap(), "--out", out_s]), "depth.png");
+    assert_fails(
+        &run(&["map", s.to_str().unwrap(), "--out", out_s]),
+        "depth.png",
+    );
     // A bad max range, a bad resolution.
     copy_scan(&s);
     assert_fails(
@@ -189,7 +240,14 @@ fn map_rejects_missing_and_malformed_input() {
         "max-range",
     );
     assert_fails(
-        &run(&["map", s.to_str().unwrap(), "--out", out_s, "--resolution", "0"]),
+        &run(&[
+            "map",
+            s.to_str().unwrap(),
+            "--out",
+            out_s,
+            "--resolution",
+            "0",
+        ]),
         "resolution",
     );
     assert!(!out.exists(), "no map is written on failure");
@@ -214,7 +272,11 @@ fn map_reports_pool_exhaustion() {
             "0",
         ]);
         assert_fails(&o, "exhausted");
-        assert!(stderr(&o).contains("voxel updates went in"), "{}", stderr(&o));
+        assert!(
+            stderr(&o).contains("voxel updates went in"),
+            "{}",
+            stderr(&o)
+        );
         assert!(!out.exists());
     }
     let _ = std::fs::remove_dir_all(&d);
@@ -223,7 +285,13 @@ fn map_reports_pool_exhaustion() {
 #[test]
 fn scan_rejects_an_unknown_scene() {
     let d = scratch("scene");
-    let o = run(&["scan", "--out", d.join("s").to_str().unwrap(), "--scene", "teapot"]);
+    let o = run(&[
+        "scan",
+        "--out",
+        d.join("s").to_str().unwrap(),
+        "--scene",
+        "teapot",
+    ]);
     assert_fails(&o, "unknown scene");
     let _ = std::fs::remove_dir_all(&d);
 }

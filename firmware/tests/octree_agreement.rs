@@ -7,7 +7,8 @@
 use gazegrasp_core::depth::{DepthFrame, DepthImage};
 use gazegrasp_core::math::Vec3;
 use gazegrasp_core::octree::{
-    Node, Occupancy, Octree, OctreeConfig, ProjectiveIntegrator, RaycastIntegrator, ScanOptions, compare,
+    Node, Occupancy, Octree, OctreeConfig, ProjectiveIntegrator, RaycastIntegrator, ScanOptions,
+    compare,
 };
 use gazegrasp_sim::analytic::AnalyticScene;
 
@@ -16,7 +17,8 @@ fn maps(res: f64, opts: &ScanOptions) -> (Octree<Vec<Node>>, Octree<Vec<Node>>) 
     let (k, pose) = AnalyticScene::box_on_table_view();
     let mut depth = vec![0u16; k.pixel_count()];
     assert!(scene.render(&k, &pose, &mut depth));
-    let frame = DepthFrame::new(DepthImage::new(k.width, k.height, &depth).unwrap(), k, pose).unwrap();
+    let frame =
+        DepthFrame::new(DepthImage::new(k.width, k.height, &depth).unwrap(), k, pose).unwrap();
     let mut fast = Octree::new(vec![Node::EMPTY; 4 << 20], OctreeConfig::new(res)).unwrap();
     let mut reference = Octree::new(vec![Node::EMPTY; 4 << 20], OctreeConfig::new(res)).unwrap();
     let words = ProjectiveIntegrator::<Vec<u32>>::scratch_words(&k);
@@ -43,18 +45,30 @@ fn check(res: f64, opts: ScanOptions) {
         // Above the cube's top: free. Its top face: occupied. Inside it and
         // under the table: unknown. Beside it, between camera and table: free.
         assert_eq!(t.occupancy_at(&Vec3::new(0.0, 0.0, 0.4)), Occupancy::Free);
-        assert_eq!(t.occupancy_at(&Vec3::new(0.01, -0.02, 0.2 + 0.2 * res as f32)), Occupancy::Occupied);
-        assert_eq!(t.occupancy_at(&Vec3::new(0.0, 0.0, 0.1)), Occupancy::Unknown);
+        assert_eq!(
+            t.occupancy_at(&Vec3::new(0.01, -0.02, 0.2 + 0.2 * res as f32)),
+            Occupancy::Occupied
+        );
+        assert_eq!(
+            t.occupancy_at(&Vec3::new(0.0, 0.0, 0.1)),
+            Occupancy::Unknown
+        );
         // Along the ray of a pixel that sees the table beside the cube: free
         // half-way, occupied at the table, unknown beneath it.
         let (k, pose) = AnalyticScene::box_on_table_view();
         let o = pose.translation.vector;
         let d = pose.rotation * k.ray(600.0, 400.0);
         let hit = o + d * (o.z / -d.z);
-        assert!(hit.x.abs() > 0.12 || hit.y.abs() > 0.12, "beside the cube: {hit:?}");
+        assert!(
+            hit.x.abs() > 0.12 || hit.y.abs() > 0.12,
+            "beside the cube: {hit:?}"
+        );
         assert_eq!(t.occupancy_at(&(o + (hit - o) * 0.5)), Occupancy::Free);
         assert_eq!(t.occupancy_at(&(o + (hit - o) * 1.1)), Occupancy::Unknown);
-        assert_eq!(t.occupancy_at(&(hit + Vec3::new(0.0, 0.0, 0.2 * res as f32))), Occupancy::Occupied);
+        assert_eq!(
+            t.occupancy_at(&(hit + Vec3::new(0.0, 0.0, 0.2 * res as f32))),
+            Occupancy::Occupied
+        );
         // The camera's own voxel is free (the sensor sits within 1e-7 m of a
         // voxel corner here, with its voxel almost wholly behind the camera).
         assert_eq!(t.occupancy_at(&o), Occupancy::Free);

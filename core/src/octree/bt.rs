@@ -683,9 +683,18 @@ mod tests {
         let mut no_data = Vec::from(BT_MAGIC.as_bytes());
         no_data.extend_from_slice(b"\nid OcTree\nsize 3\nres 0.1\n");
         assert_eq!(read_bt(&mut t, &no_data), Err(BtError::BadHeader));
-        assert_eq!(read_bt(&mut t, &header(1, "0.1", "ColorOcTree")), Err(BtError::UnsupportedType));
-        assert_eq!(read_bt(&mut t, &header(1, "-1", "OcTree")), Err(BtError::BadResolution));
-        assert_eq!(read_bt(&mut t, &header(1, "abc", "OcTree")), Err(BtError::BadResolution));
+        assert_eq!(
+            read_bt(&mut t, &header(1, "0.1", "ColorOcTree")),
+            Err(BtError::UnsupportedType)
+        );
+        assert_eq!(
+            read_bt(&mut t, &header(1, "-1", "OcTree")),
+            Err(BtError::BadResolution)
+        );
+        assert_eq!(
+            read_bt(&mut t, &header(1, "abc", "OcTree")),
+            Err(BtError::BadResolution)
+        );
         // Truncated: the root says child 0 is inner, then the data ends.
         let mut tr = header(2, "0.1", "OcTree");
         tr.extend_from_slice(&[0b11, 0]);
@@ -694,7 +703,10 @@ mod tests {
         // Size mismatch: root with one free leaf child is 2 nodes, not 5.
         let mut sm = header(5, "0.1", "OcTree");
         sm.extend_from_slice(&[0b01, 0]);
-        assert_eq!(read_bt(&mut t, &sm), Err(BtError::SizeMismatch { header: 5, read: 2 }));
+        assert_eq!(
+            read_bt(&mut t, &sm),
+            Err(BtError::SizeMismatch { header: 5, read: 2 })
+        );
         assert!(t.is_empty());
         let mut ok = header(2, "0.1", "OcTree");
         ok.extend_from_slice(&[0b01, 0]);
@@ -712,7 +724,8 @@ mod tests {
         // A pool too small for the file.
         let mut big = tree(200_000, 0.01);
         for i in 0..200u16 {
-            big.integrate(Key::new(i * 300, i * 7, 40000 - i * 3), true).unwrap();
+            big.integrate(Key::new(i * 300, i * 7, 40000 - i * 3), true)
+                .unwrap();
         }
         let mut small = tree(200, 0.01);
         assert_eq!(read_bt(&mut small, &bytes(&big)), Err(BtError::OutOfNodes));

@@ -104,7 +104,9 @@ pub use bt::{BtError, BtHeader, bt_node_count, read_bt, read_bt_header, write_bt
 pub use compare::{Agreement, compare};
 pub use iter::Leaves;
 pub use key::{Grid, GridError, KEY_OFFSET, Key, TREE_DEPTH};
-pub use params::{LogOddsModel, OccupancyParams, ParamError, bernoulli_entropy, logodds, probability};
+pub use params::{
+    LogOddsModel, OccupancyParams, ParamError, bernoulli_entropy, logodds, probability,
+};
 pub use projective::ProjectiveIntegrator;
 pub use raycast::{RaycastIntegrator, ray_keys, raycast_words_for};
 pub use scan::{IntegrateError, ScanOptions, ScanReport, Segment, pixel_point, segment};

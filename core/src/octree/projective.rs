@@ -577,7 +577,9 @@ impl<'a> ProjSweep<'a> {
         let dmax_all = if top == 0 {
             let mut m = 0.0f32;
             for i in 0..lay.n {
-                m = m.max(f(w, REC * lay.n + RECW * i + ZF)).max(f(w, ZE_ARR * lay.n + i));
+                m = m
+                    .max(f(w, REC * lay.n + RECW * i + ZF))
+                    .max(f(w, ZE_ARR * lay.n + i));
             }
             m
         } else {
@@ -736,7 +738,11 @@ impl<'a> ProjSweep<'a> {
         if r[ZF] == 0 {
             return false;
         }
-        let inv = [f32::from_bits(r[IX]), f32::from_bits(r[IY]), f32::from_bits(r[IZ])];
+        let inv = [
+            f32::from_bits(r[IX]),
+            f32::from_bits(r[IY]),
+            f32::from_bits(r[IZ]),
+        ];
         let mut tin = 0.0f32;
         let mut tout = f32::MAX;
         for (lo, inv) in lo.iter().zip(inv) {
@@ -846,7 +852,11 @@ impl ProjSweep<'_> {
         let lo = b.lo;
         let hi = [lo[0] + b.size, lo[1] + b.size, lo[2] + b.size];
         let mid = [lo[0] + half, lo[1] + half, lo[2] + half];
-        let (kx, ky, kz) = (u32::from(key.0[0]), u32::from(key.0[1]), u32::from(key.0[2]));
+        let (kx, ky, kz) = (
+            u32::from(key.0[0]),
+            u32::from(key.0[1]),
+            u32::from(key.0[2]),
+        );
         let mut free = 0u8;
         let mut hit = 0u8;
         let only_free = hint & NO_ENDPOINT != 0;
@@ -897,7 +907,11 @@ impl ProjSweep<'_> {
                 if !(f32::from_bits(r[ZF]) > b.zmin) {
                     continue;
                 }
-                let inv = [f32::from_bits(r[IX]), f32::from_bits(r[IY]), f32::from_bits(r[IZ])];
+                let inv = [
+                    f32::from_bits(r[IX]),
+                    f32::from_bits(r[IY]),
+                    f32::from_bits(r[IZ]),
+                ];
                 let mut tin = 0.0f32;
                 let mut tout = f32::MAX;
                 let mut tm = [0.0f32; 3];
@@ -977,11 +991,18 @@ impl Sweep for ProjSweep<'_> {
         if depth == TREE_DEPTH {
             return self.voxel(key, hint);
         }
-        let holds_origin = self.setup.origin_key.is_some_and(|k| k.at_depth(depth) == key);
+        let holds_origin = self
+            .setup
+            .origin_key
+            .is_some_and(|k| k.at_depth(depth) == key);
         let Some(b) = self.view(key, depth) else {
             // The sensor's voxel is free whatever its box looks like from the
             // sensor (it may lie almost wholly behind the camera plane).
-            return if holds_origin { Verdict::Split(hint) } else { Verdict::Skip };
+            return if holds_origin {
+                Verdict::Split(hint)
+            } else {
+                Verdict::Skip
+            };
         };
         let (mn, mx, sp) = self.query(&b);
         if b.zmin > mx && !holds_origin {

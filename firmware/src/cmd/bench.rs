@@ -52,7 +52,12 @@ struct Timing {
     occupied: u64,
 }
 
-fn time_integrator(m: &mut Mapper, frame: &DepthFrame<'_>, kind: IntegratorKind, runs: usize) -> Result<Timing> {
+fn time_integrator(
+    m: &mut Mapper,
+    frame: &DepthFrame<'_>,
+    kind: IntegratorKind,
+    runs: usize,
+) -> Result<Timing> {
     let opts = ScanOptions::default();
     let mut cpu = Vec::new();
     let mut wall = Vec::new();

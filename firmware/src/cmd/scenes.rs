@@ -98,6 +98,7 @@ mod tests {
             seed: 5,
             view: Some(7),
             noise: Some(Noise::On),
+            decimate: 1,
         };
         run(&args).unwrap();
         let dir = ScanDir::load(&out).unwrap();
