@@ -193,7 +193,7 @@ impl MlView<'_> {
         let mut same = true;
         if d + 1 == TREE_DEPTH {
             for j in 0..8 {
-                match known(leaf_bits(self.n, node.a, j)) {
+                match known(leaf_bits(self.n, node, j)) {
                     None => same = false,
                     Some(v) => {
                         let c = v >= self.occ;
@@ -242,7 +242,7 @@ impl MlView<'_> {
         let mut c = 1;
         if d + 1 == TREE_DEPTH {
             for j in 0..8 {
-                if leaf_bits(self.n, node.a, j) != UNKNOWN {
+                if leaf_bits(self.n, node, j) != UNKNOWN {
                     c += 1;
                 }
             }
@@ -268,7 +268,7 @@ impl MlView<'_> {
         let mut inner = [false; 8];
         for (j, is_inner) in inner.iter_mut().enumerate() {
             let code: u16 = if d + 1 == TREE_DEPTH {
-                match known(leaf_bits(self.n, node.a, j)) {
+                match known(leaf_bits(self.n, node, j)) {
                     None => 0,
                     Some(v) if v >= self.occ => 2,
                     Some(_) => 1,
@@ -505,33 +505,39 @@ fn read_node(
         c.n[s as usize].b = if d == 0 { max } else { min };
         return Ok(());
     }
-    let leafy = d + 1 == TREE_DEPTH;
-    let b = c.alloc_children(d).ok_or(BtError::OutOfNodes)?;
+    if d + 1 == TREE_DEPTH {
+        // Voxels: codes 1 and 2 only (a voxel has no children).
+        let mut vals = [UNKNOWN; 8];
+        for (j, v) in vals.iter_mut().enumerate() {
+            *read += u64::from((bits >> (2 * j)) & 3 != 0);
+            *v = match (bits >> (2 * j)) & 3 {
+                0 => UNKNOWN,
+                1 => min,
+                2 => max,
+                _ => return Err(BtError::TooDeep),
+            };
+        }
+        // Kept as stored (no pruning), as OctoMap's reader keeps it.
+        return c.store_leaves(s, &vals, false).map_err(|_| BtError::OutOfNodes);
+    }
+    let b = c.alloc_children().ok_or(BtError::OutOfNodes)?;
     c.n[s as usize].a = b;
     for j in 0..8 {
-        let code = (bits >> (2 * j)) & 3;
-        if code == 0 {
-            continue;
-        }
-        *read += 1;
-        let v = match code {
+        let v = match (bits >> (2 * j)) & 3 {
+            0 => continue,
             1 => min,
             2 => max,
-            _ => {
-                if leafy {
-                    return Err(BtError::TooDeep);
-                }
-                UNKNOWN
-            }
+            _ => UNKNOWN,
         };
-        c.set_child_bits(b, d, j, v);
+        *read += 1;
+        c.n[b as usize + j].b = v;
     }
     for j in 0..8 {
         if (bits >> (2 * j)) & 3 == 3 {
             read_node(c, b + j as u32, d + 1, data, pos, read, min, max)?;
         }
     }
-    c.set_max_of_children(s, d);
+    c.set_max_of_children(s);
     Ok(())
 }
 

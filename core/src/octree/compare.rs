@@ -69,7 +69,7 @@ impl Agreement {
 enum View {
     Unknown,
     Leaf(f32),
-    Block(u32),
+    Block(Node),
 }
 
 struct Side<'a> {
@@ -82,20 +82,20 @@ impl Side<'_> {
         match known(node.b) {
             None => View::Unknown,
             Some(v) if node.a == NONE => View::Leaf(v),
-            Some(_) => View::Block(node.a),
+            Some(_) => View::Block(node),
         }
     }
 
     fn child(&self, v: View, d: u8, j: usize) -> View {
         match v {
-            View::Block(b) => {
+            View::Block(p) => {
                 if d + 1 == TREE_DEPTH {
-                    match known(leaf_bits(self.n, b, j)) {
+                    match known(leaf_bits(self.n, p, j)) {
                         None => View::Unknown,
                         Some(x) => View::Leaf(x),
                     }
                 } else {
-                    self.slot(self.n[b as usize + j])
+                    self.slot(self.n[p.a as usize + j])
                 }
             }
             other => other,

@@ -6,7 +6,8 @@ use super::tree::{Leaf, NONE, Node, UNKNOWN, known, leaf_bits};
 
 #[derive(Clone, Copy, Debug, Default)]
 struct Frame {
-    block: u32,
+    /// The node whose children are being visited.
+    node: Node,
     depth: u8,
     key: Key,
     next: u8,
@@ -71,7 +72,7 @@ impl Iterator for Leaves<'_> {
                 });
             }
             self.stack[0] = Frame {
-                block: root.a,
+                node: root,
                 depth: 0,
                 key: Key([0; 3]),
                 next: 0,
@@ -86,14 +87,14 @@ impl Iterator for Leaves<'_> {
             }
             let j = top.next as usize;
             top.next += 1;
-            let (block, d, key) = (top.block, top.depth, top.key);
+            let (node, d, key) = (top.node, top.depth, top.key);
             let ck = key.child(j, d);
             let cd = d + 1;
             if !intersects(ck, cd, &self.min, &self.max) {
                 continue;
             }
             if cd == TREE_DEPTH {
-                if let Some(v) = known(leaf_bits(self.n, block, j)) {
+                if let Some(v) = known(leaf_bits(self.n, node, j)) {
                     return Some(Leaf {
                         key: ck,
                         depth: cd,
@@ -102,7 +103,7 @@ impl Iterator for Leaves<'_> {
                 }
                 continue;
             }
-            let ch = self.n[block as usize + j];
+            let ch = self.n[node.a as usize + j];
             if ch.b == UNKNOWN {
                 continue;
             }
@@ -114,7 +115,7 @@ impl Iterator for Leaves<'_> {
                 });
             }
             self.stack[self.len] = Frame {
-                block: ch.a,
+                node: ch,
                 depth: cd,
                 key: ck,
                 next: 0,

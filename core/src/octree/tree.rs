@@ -66,7 +66,7 @@ pub enum OctreeError {
     OutOfNodes,
     /// The storage holds fewer than [`Octree::MIN_NODES`] nodes.
     StorageTooSmall,
-    /// The storage holds more nodes than 32-bit indices can address.
+    /// The storage holds 2³¹ nodes (16 GiB) or more.
     StorageTooLarge,
     /// Bad resolution.
     Grid(GridError),
@@ -181,20 +181,27 @@ impl OctreeConfig {
 #[derive(Clone, Copy, Debug)]
 pub(crate) struct Alloc {
     bump: u32,
-    free_inner: u32,
-    free_leaf: u32,
+    free8: u32,
+    free4: u32,
+    free1: u32,
+    /// Live inner blocks (8 cells).
     pub(crate) inner: u32,
-    pub(crate) leaf: u32,
+    /// Live full leaf blocks (4 cells).
+    pub(crate) full: u32,
+    /// Live compact leaf blocks (1 cell).
+    pub(crate) compact: u32,
 }
 
 impl Alloc {
     fn new() -> Alloc {
         Alloc {
             bump: 1,
-            free_inner: NONE,
-            free_leaf: NONE,
+            free8: NONE,
+            free4: NONE,
+            free1: NONE,
             inner: 0,
-            leaf: 0,
+            full: 0,
+            compact: 0,
         }
     }
 }
@@ -206,21 +213,55 @@ pub(crate) struct Ctx<'p> {
     pub(crate) lo: LogOddsModel,
 }
 
-/// Reads log-odds bits of child `j` from the leaf block at `b`.
+/// Tag in a depth-15 slot's index: its voxels are in a compact block.
+pub(crate) const COMPACT: u32 = 1 << 31;
+
+/// Log-odds bits of voxel `j` under the depth-15 slot `p` (which has a block).
+///
+/// A *full* block is 4 cells holding the 8 values. A *compact* block is one
+/// cell: 2 bits per voxel in `a` (0 unknown, 1 the slot's own value — the
+/// maximum —, 2 the value in `b`), used while the voxels hold at most two
+/// distinct known values (always so after one scan).
 #[inline(always)]
-pub(crate) fn leaf_bits(n: &[Node], b: u32, j: usize) -> u32 {
-    let node = n[b as usize + (j >> 1)];
-    if j & 1 == 0 { node.a } else { node.b }
+pub(crate) fn leaf_bits(n: &[Node], p: Node, j: usize) -> u32 {
+    if p.a & COMPACT != 0 {
+        let blk = n[(p.a & !COMPACT) as usize];
+        match (blk.a >> (2 * j)) & 3 {
+            1 => p.b,
+            2 => blk.b,
+            _ => UNKNOWN,
+        }
+    } else {
+        let node = n[p.a as usize + (j >> 1)];
+        if j & 1 == 0 { node.a } else { node.b }
+    }
 }
 
-#[inline(always)]
-fn set_leaf_bits(n: &mut [Node], b: u32, j: usize, v: u32) {
-    let node = &mut n[b as usize + (j >> 1)];
-    if j & 1 == 0 {
-        node.a = v;
-    } else {
-        node.b = v;
+/// All eight voxel values under a depth-15 slot: decoded from its block, its
+/// own value repeated for a pruned leaf, unknown for an unknown slot.
+#[inline]
+pub(crate) fn leaf_values(n: &[Node], p: Node) -> [u32; 8] {
+    if p.a == NONE {
+        return [p.b; 8];
     }
+    let mut v = [UNKNOWN; 8];
+    if p.a & COMPACT != 0 {
+        let blk = n[(p.a & !COMPACT) as usize];
+        for (j, x) in v.iter_mut().enumerate() {
+            *x = match (blk.a >> (2 * j)) & 3 {
+                1 => p.b,
+                2 => blk.b,
+                _ => UNKNOWN,
+            };
+        }
+    } else {
+        let b = p.a as usize;
+        for (j, x) in v.iter_mut().enumerate() {
+            let node = n[b + (j >> 1)];
+            *x = if j & 1 == 0 { node.a } else { node.b };
+        }
+    }
+    v
 }
 
 #[inline(always)]
@@ -271,60 +312,191 @@ pub struct SweepCount {
 }
 
 impl<'p> Ctx<'p> {
-    fn alloc_inner(&mut self) -> Option<u32> {
-        let b = if self.al.free_inner != NONE {
-            let b = self.al.free_inner;
-            self.al.free_inner = self.n[b as usize].a;
-            b
-        } else if (self.n.len() as u64) >= u64::from(self.al.bump) + 8 {
-            let b = self.al.bump;
-            self.al.bump += 8;
-            b
-        } else {
-            return None;
+    fn pop_free(&mut self, list: u8) -> Option<u32> {
+        let head = match list {
+            8 => &mut self.al.free8,
+            4 => &mut self.al.free4,
+            _ => &mut self.al.free1,
         };
+        if *head == NONE {
+            return None;
+        }
+        let b = *head;
+        *head = self.n[b as usize].a;
+        Some(b)
+    }
+
+    fn push_free(&mut self, b: u32, list: u8) {
+        let head = match list {
+            8 => &mut self.al.free8,
+            4 => &mut self.al.free4,
+            _ => &mut self.al.free1,
+        };
+        self.n[b as usize].a = *head;
+        *head = b;
+    }
+
+    /// `size` contiguous cells (8, 4 or 1): from the free list of that size,
+    /// fresh pool, or by splitting a larger free block.
+    fn alloc(&mut self, size: u8) -> Option<u32> {
+        if let Some(b) = self.pop_free(size) {
+            return Some(b);
+        }
+        if (self.n.len() as u64) >= u64::from(self.al.bump) + u64::from(size) {
+            let b = self.al.bump;
+            self.al.bump += u32::from(size);
+            return Some(b);
+        }
+        match size {
+            1 => {
+                let b = self.alloc(4)?;
+                for k in 1..4 {
+                    self.push_free(b + k, 1);
+                }
+                Some(b)
+            }
+            4 => {
+                let b = self.pop_free(8)?;
+                self.push_free(b + 4, 4);
+                Some(b)
+            }
+            _ => None,
+        }
+    }
+
+    fn alloc_inner(&mut self) -> Option<u32> {
+        let b = self.alloc(8)?;
         self.n[b as usize..b as usize + 8].fill(Node::EMPTY);
         self.al.inner += 1;
         Some(b)
     }
 
-    fn alloc_leaf(&mut self) -> Option<u32> {
-        let b = if self.al.free_leaf != NONE {
-            let b = self.al.free_leaf;
-            self.al.free_leaf = self.n[b as usize].a;
-            b
-        } else if (self.n.len() as u64) >= u64::from(self.al.bump) + 4 {
-            let b = self.al.bump;
-            self.al.bump += 4;
-            b
-        } else if self.al.free_inner != NONE {
-            // Split a free inner block into two leaf blocks.
-            let b = self.al.free_inner;
-            self.al.free_inner = self.n[b as usize].a;
-            self.n[b as usize + 4].a = self.al.free_leaf;
-            self.al.free_leaf = b + 4;
-            b
-        } else {
-            return None;
-        };
-        self.n[b as usize..b as usize + 4].fill(Node {
-            a: UNKNOWN,
-            b: UNKNOWN,
-        });
-        self.al.leaf += 1;
-        Some(b)
+    fn free_inner(&mut self, b: u32) {
+        self.push_free(b, 8);
+        self.al.inner -= 1;
     }
 
-    fn free_block(&mut self, b: u32, child_depth: u8) {
-        if child_depth == TREE_DEPTH {
-            self.n[b as usize].a = self.al.free_leaf;
-            self.al.free_leaf = b;
-            self.al.leaf -= 1;
-        } else {
-            self.n[b as usize].a = self.al.free_inner;
-            self.al.free_inner = b;
-            self.al.inner -= 1;
+    /// Releases the voxel block of a depth-15 slot index.
+    fn free_leaves(&mut self, a: u32) {
+        if a == NONE {
+            return;
         }
+        if a & COMPACT != 0 {
+            self.push_free(a & !COMPACT, 1);
+            self.al.compact -= 1;
+        } else {
+            self.push_free(a, 4);
+            self.al.full -= 1;
+        }
+    }
+
+    /// Stores the eight voxel values of the depth-15 slot `s`, choosing the
+    /// block: none (all unknown, or — with `prune` — all known and equal: the
+    /// slot becomes a leaf), compact (at most two distinct values) or full.
+    /// Only a switch from compact (or none) to full, or from none to compact,
+    /// allocates; when that fails nothing changes. Rewriting a slot's own
+    /// values never allocates.
+    pub(crate) fn store_leaves(&mut self, s: u32, vals: &[u32; 8], prune: bool) -> Result<(), OctreeError> {
+        let old = self.n[s as usize].a;
+        let mut count = 0u32;
+        let mut max = -f32::MAX;
+        let mut a_bits = UNKNOWN;
+        let mut b_bits = UNKNOWN;
+        let mut distinct = 0u32;
+        let mut equal = true;
+        let mut first = 0.0f32;
+        for &x in vals {
+            let Some(v) = known(x) else { continue };
+            if count == 0 {
+                first = v;
+            } else if v != first {
+                equal = false;
+            }
+            count += 1;
+            if v > max {
+                max = v;
+            }
+            if x != a_bits && x != b_bits {
+                distinct += 1;
+                if a_bits == UNKNOWN {
+                    a_bits = x;
+                } else {
+                    b_bits = x;
+                }
+            }
+        }
+        if count == 0 {
+            self.free_leaves(old);
+            self.n[s as usize] = Node::EMPTY;
+            return Ok(());
+        }
+        if prune && count == 8 && equal {
+            self.free_leaves(old);
+            self.n[s as usize] = Node {
+                a: NONE,
+                b: first.to_bits(),
+            };
+            return Ok(());
+        }
+        let max_bits = max.to_bits();
+        if distinct <= 2 {
+            // The block holds the other value; the slot holds the maximum.
+            let other = if a_bits == max_bits { b_bits } else { a_bits };
+            let blk = if old != NONE && old & COMPACT != 0 {
+                old & !COMPACT
+            } else if old != NONE {
+                // Full to compact in place: keep the first cell, free the rest.
+                for k in 1..4 {
+                    self.push_free(old + k, 1);
+                }
+                self.al.full -= 1;
+                self.al.compact += 1;
+                old
+            } else {
+                let b = self.alloc(1).ok_or(OctreeError::OutOfNodes)?;
+                self.al.compact += 1;
+                b
+            };
+            let mut codes = 0u32;
+            for (j, &x) in vals.iter().enumerate() {
+                let c = if x == UNKNOWN {
+                    0
+                } else if x == max_bits {
+                    1
+                } else {
+                    2
+                };
+                codes |= c << (2 * j);
+            }
+            self.n[blk as usize] = Node {
+                a: codes,
+                b: if distinct == 2 { other } else { UNKNOWN },
+            };
+            self.n[s as usize] = Node {
+                a: blk | COMPACT,
+                b: max_bits,
+            };
+            return Ok(());
+        }
+        let blk = if old != NONE && old & COMPACT == 0 {
+            old
+        } else {
+            let b = self.alloc(4).ok_or(OctreeError::OutOfNodes)?;
+            self.al.full += 1;
+            if old != NONE {
+                self.push_free(old & !COMPACT, 1);
+                self.al.compact -= 1;
+            }
+            b
+        };
+        for m in 0..4 {
+            self.n[blk as usize + m] = Node {
+                a: vals[2 * m],
+                b: vals[2 * m + 1],
+            };
+        }
+        self.n[s as usize] = Node { a: blk, b: max_bits };
+        Ok(())
     }
 
     /// Restores the invariants of slot `s` (depth `d` < 16) after its children
@@ -334,49 +506,39 @@ impl<'p> Ctx<'p> {
         if c == NONE {
             return;
         }
+        if d + 1 == TREE_DEPTH {
+            let vals = leaf_values(self.n, self.n[s as usize]);
+            // Same values: never needs a new block.
+            let _ = self.store_leaves(s, &vals, true);
+            return;
+        }
         let mut count = 0u32;
         let mut max = -f32::MAX;
         let mut first = 0.0f32;
         let mut equal = true;
         let mut all_leaves = true;
-        if d + 1 == TREE_DEPTH {
-            for j in 0..8 {
-                if let Some(v) = known(leaf_bits(self.n, c, j)) {
-                    if count == 0 {
-                        first = v;
-                    } else if v != first {
-                        equal = false;
-                    }
-                    if v > max {
-                        max = v;
-                    }
-                    count += 1;
+        for j in 0..8 {
+            let ch = self.n[c as usize + j];
+            if let Some(v) = known(ch.b) {
+                if count == 0 {
+                    first = v;
+                } else if v != first {
+                    equal = false;
                 }
-            }
-        } else {
-            for j in 0..8 {
-                let ch = self.n[c as usize + j];
-                if let Some(v) = known(ch.b) {
-                    if count == 0 {
-                        first = v;
-                    } else if v != first {
-                        equal = false;
-                    }
-                    if v > max {
-                        max = v;
-                    }
-                    if ch.a != NONE {
-                        all_leaves = false;
-                    }
-                    count += 1;
+                if v > max {
+                    max = v;
                 }
+                if ch.a != NONE {
+                    all_leaves = false;
+                }
+                count += 1;
             }
         }
         if count == 0 {
-            self.free_block(c, d + 1);
+            self.free_inner(c);
             self.n[s as usize] = Node::EMPTY;
         } else if count == 8 && all_leaves && equal {
-            self.free_block(c, d + 1);
+            self.free_inner(c);
             self.n[s as usize] = Node {
                 a: NONE,
                 b: first.to_bits(),
@@ -386,127 +548,102 @@ impl<'p> Ctx<'p> {
         }
     }
 
-    /// Gives slot `s` (depth `d` < 16) a child block, expanding a pruned leaf
+    /// Gives slot `s` (depth `d` < 15) a child block, expanding a pruned leaf
     /// into eight copies of itself (OctoMap's `expandNode`).
-    fn ensure_children(&mut self, s: u32, d: u8) -> Result<u32, OctreeError> {
+    fn ensure_children(&mut self, s: u32) -> Result<u32, OctreeError> {
         let node = self.n[s as usize];
         if node.a != NONE {
             return Ok(node.a);
         }
-        let leafy = d + 1 == TREE_DEPTH;
-        let b = if leafy {
-            self.alloc_leaf()
-        } else {
-            self.alloc_inner()
-        }
-        .ok_or(OctreeError::OutOfNodes)?;
+        let b = self.alloc_inner().ok_or(OctreeError::OutOfNodes)?;
         if node.b != UNKNOWN {
-            if leafy {
-                self.n[b as usize..b as usize + 4].fill(Node {
-                    a: node.b,
-                    b: node.b,
-                });
-            } else {
-                self.n[b as usize..b as usize + 8].fill(Node { a: NONE, b: node.b });
-            }
+            self.n[b as usize..b as usize + 8].fill(Node { a: NONE, b: node.b });
         }
         self.n[s as usize].a = b;
         Ok(b)
     }
 
     /// Applies `delta` to every voxel under slot `s` (depth `d` ≤ 15; unknown
-    /// voxels become known). Allocates nothing.
-    pub(crate) fn update_subtree(&mut self, s: u32, d: u8, delta: f32) {
+    /// voxels become known), adding the voxels updated to `done`. Voxels of a
+    /// depth-15 node whose values need a bigger block than the pool has are
+    /// left as they were (`OutOfNodes`); every other voxel is updated.
+    pub(crate) fn update_subtree(&mut self, s: u32, d: u8, delta: f32, done: &mut u64) -> Result<(), OctreeError> {
         let node = self.n[s as usize];
         if node.a == NONE {
             self.n[s as usize].b = self.lo.update(known(node.b), delta).to_bits();
-            return;
+            let c = u64::from(cells_per_axis(d));
+            *done += c * c * c;
+            return Ok(());
         }
         if d + 1 == TREE_DEPTH {
-            for j in 0..8 {
-                let v = self.lo.update(known(leaf_bits(self.n, node.a, j)), delta);
-                set_leaf_bits(self.n, node.a, j, v.to_bits());
+            let mut vals = leaf_values(self.n, node);
+            for x in vals.iter_mut() {
+                *x = self.lo.update(known(*x), delta).to_bits();
             }
-        } else {
-            for j in 0..8 {
-                self.update_subtree(node.a + j as u32, d + 1, delta);
+            self.store_leaves(s, &vals, true)?;
+            *done += 8;
+            return Ok(());
+        }
+        let mut r = Ok(());
+        for j in 0..8 {
+            if let Err(e) = self.update_subtree(node.a + j as u32, d + 1, delta, done) {
+                r = Err(e);
             }
         }
         self.canonicalize(s, d);
+        r
     }
 
-    /// OctoMap's `updateNode(key, delta)` without lazy evaluation: descend,
-    /// creating or expanding nodes, update the voxel, canonicalise upwards.
-    pub(crate) fn update_key(&mut self, key: Key, delta: f32) -> Result<f32, OctreeError> {
+    /// OctoMap's `updateNode(key, delta)` without lazy evaluation (`set`:
+    /// `setNodeValue`): descend, creating or expanding nodes, update the voxel,
+    /// canonicalise upwards.
+    fn update_voxel(&mut self, key: Key, delta: f32, set: bool) -> Result<f32, OctreeError> {
         let mut path = [0u32; TREE_DEPTH as usize];
         let mut s = 0u32;
-        let mut result = Err(OctreeError::OutOfNodes);
         let mut depth_reached = 0usize;
-        for d in 0..TREE_DEPTH {
+        let mut result = Err(OctreeError::OutOfNodes);
+        for d in 0..TREE_DEPTH - 1 {
             path[d as usize] = s;
-            depth_reached = d as usize + 1;
-            let b = match self.ensure_children(s, d) {
-                Ok(b) => b,
+            match self.ensure_children(s) {
+                Ok(b) => {
+                    depth_reached = d as usize + 1;
+                    s = b + key.child_index(d) as u32;
+                }
                 Err(e) => {
-                    depth_reached = d as usize;
                     result = Err(e);
                     break;
                 }
-            };
-            let j = key.child_index(d);
-            if d + 1 == TREE_DEPTH {
-                let v = self.lo.update(known(leaf_bits(self.n, b, j)), delta);
-                set_leaf_bits(self.n, b, j, v.to_bits());
-                result = Ok(v);
-            } else {
-                s = b + j as u32;
             }
+        }
+        if depth_reached == TREE_DEPTH as usize - 1 {
+            let mut vals = leaf_values(self.n, self.n[s as usize]);
+            let j = key.child_index(TREE_DEPTH - 1);
+            let v = if set {
+                self.lo.clamp(delta)
+            } else {
+                self.lo.update(known(vals[j]), delta)
+            };
+            vals[j] = v.to_bits();
+            result = self.store_leaves(s, &vals, true).map(|()| v);
         }
         for d in (0..depth_reached).rev() {
             self.canonicalize(path[d], d as u8);
         }
         result
+    }
+
+    pub(crate) fn update_key(&mut self, key: Key, delta: f32) -> Result<f32, OctreeError> {
+        self.update_voxel(key, delta, false)
     }
 
     /// Sets one voxel's log-odds (clamped), like OctoMap's `setNodeValue`.
     pub(crate) fn set_key(&mut self, key: Key, value: f32) -> Result<f32, OctreeError> {
-        let v = self.lo.clamp(value);
-        let mut path = [0u32; TREE_DEPTH as usize];
-        let mut s = 0u32;
-        let mut result = Err(OctreeError::OutOfNodes);
-        let mut depth_reached = 0usize;
-        for d in 0..TREE_DEPTH {
-            path[d as usize] = s;
-            depth_reached = d as usize + 1;
-            let b = match self.ensure_children(s, d) {
-                Ok(b) => b,
-                Err(e) => {
-                    depth_reached = d as usize;
-                    result = Err(e);
-                    break;
-                }
-            };
-            let j = key.child_index(d);
-            if d + 1 == TREE_DEPTH {
-                set_leaf_bits(self.n, b, j, v.to_bits());
-                result = Ok(v);
-            } else {
-                s = b + j as u32;
-            }
-        }
-        for d in (0..depth_reached).rev() {
-            self.canonicalize(path[d], d as u8);
-        }
-        result
+        self.update_voxel(key, value, true)
     }
 
     /// Top-down sweep from the root driven by `sw`. On pool exhaustion the
     /// sweep stops; every node on the way out is canonicalised.
-    pub(crate) fn sweep<W: Sweep>(
-        &mut self,
-        sw: &mut W,
-        count: &mut SweepCount,
-    ) -> Result<(), OctreeError> {
+    pub(crate) fn sweep<W: Sweep>(&mut self, sw: &mut W, count: &mut SweepCount) -> Result<(), OctreeError> {
         self.sweep_node(0, 0, Key([0, 0, 0]), 0, sw, count)
     }
 
@@ -521,45 +658,37 @@ impl<'p> Ctx<'p> {
     ) -> Result<(), OctreeError> {
         match sw.classify(key, d, hint) {
             Verdict::Skip => Ok(()),
-            Verdict::Miss => {
-                self.update_subtree(s, d, self.lo.miss);
-                let c = u64::from(cells_per_axis(d));
-                count.free_voxels += c * c * c;
-                Ok(())
-            }
-            Verdict::Hit => {
-                self.update_subtree(s, d, self.lo.hit);
-                let c = u64::from(cells_per_axis(d));
-                count.occupied_voxels += c * c * c;
-                Ok(())
-            }
+            Verdict::Miss => self.update_subtree(s, d, self.lo.miss, &mut count.free_voxels),
+            Verdict::Hit => self.update_subtree(s, d, self.lo.hit, &mut count.occupied_voxels),
             Verdict::Split(h) if d + 1 == TREE_DEPTH => {
                 let mut v = [Verdict::Skip; 8];
                 sw.classify_voxels(key, h, &mut v);
                 if v.iter().all(|x| *x == Verdict::Skip) {
                     return Ok(());
                 }
-                let b = self.ensure_children(s, d)?;
-                for (j, verdict) in v.iter().enumerate() {
+                let mut vals = leaf_values(self.n, self.n[s as usize]);
+                let (mut free, mut occ) = (0u64, 0u64);
+                for (x, verdict) in vals.iter_mut().zip(v) {
                     let delta = match verdict {
                         Verdict::Miss => {
-                            count.free_voxels += 1;
+                            free += 1;
                             self.lo.miss
                         }
                         Verdict::Hit => {
-                            count.occupied_voxels += 1;
+                            occ += 1;
                             self.lo.hit
                         }
                         _ => continue,
                     };
-                    let v = self.lo.update(known(leaf_bits(self.n, b, j)), delta);
-                    set_leaf_bits(self.n, b, j, v.to_bits());
+                    *x = self.lo.update(known(*x), delta).to_bits();
                 }
-                self.canonicalize(s, d);
+                self.store_leaves(s, &vals, true)?;
+                count.free_voxels += free;
+                count.occupied_voxels += occ;
                 Ok(())
             }
             Verdict::Split(h) => {
-                let b = self.ensure_children(s, d)?;
+                let b = self.ensure_children(s)?;
                 let mut r = Ok(());
                 for j in 0..8 {
                     r = self.sweep_node(b + j as u32, d + 1, key.child(j, d), h, sw, count);
@@ -573,38 +702,18 @@ impl<'p> Ctx<'p> {
         }
     }
 
-    /// A fresh child block (all unknown) for a node at depth `d` < 16.
-    pub(crate) fn alloc_children(&mut self, d: u8) -> Option<u32> {
-        if d + 1 == TREE_DEPTH {
-            self.alloc_leaf()
-        } else {
-            self.alloc_inner()
-        }
+    /// A fresh inner block (all unknown) for a node at depth `d` < 15.
+    pub(crate) fn alloc_children(&mut self) -> Option<u32> {
+        self.alloc_inner()
     }
 
-    /// Sets the value bits of child `j` in the block `b` of a depth-`d` node.
-    pub(crate) fn set_child_bits(&mut self, b: u32, d: u8, j: usize, v: u32) {
-        if d + 1 == TREE_DEPTH {
-            set_leaf_bits(self.n, b, j, v);
-        } else {
-            self.n[b as usize + j].b = v;
-        }
-    }
-
-    /// Sets slot `s` to the maximum of its known children without pruning.
-    pub(crate) fn set_max_of_children(&mut self, s: u32, d: u8) {
+    /// Sets slot `s` (with an inner block) to the maximum of its known
+    /// children, without pruning.
+    pub(crate) fn set_max_of_children(&mut self, s: u32) {
         let c = self.n[s as usize].a;
-        if c == NONE {
-            return;
-        }
         let mut max = -f32::MAX;
         for j in 0..8 {
-            let bits = if d + 1 == TREE_DEPTH {
-                leaf_bits(self.n, c, j)
-            } else {
-                self.n[c as usize + j].b
-            };
-            if let Some(v) = known(bits) {
+            if let Some(v) = known(self.n[c as usize + j].b) {
                 if v > max {
                     max = v;
                 }
@@ -650,7 +759,7 @@ impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
         if len < Self::MIN_NODES {
             return Err(OctreeError::StorageTooSmall);
         }
-        if len > (u32::MAX - 16) as usize {
+        if len >= COMPACT as usize {
             return Err(OctreeError::StorageTooLarge);
         }
         storage.as_mut()[0] = Node::EMPTY;
@@ -749,7 +858,7 @@ impl<S: AsRef<[Node]>> Octree<S> {
             }
             let j = key.child_index(d);
             if d + 1 == TREE_DEPTH {
-                return known(leaf_bits(n, node.a, j)).map(|v| Leaf {
+                return known(leaf_bits(n, node, j)).map(|v| Leaf {
                     key,
                     depth: TREE_DEPTH,
                     log_odds: v,
@@ -780,7 +889,7 @@ impl<S: AsRef<[Node]>> Octree<S> {
             }
             let j = key.child_index(d);
             if d + 1 == TREE_DEPTH {
-                return known(leaf_bits(n, node.a, j)).map(|v| NodeInfo {
+                return known(leaf_bits(n, node, j)).map(|v| NodeInfo {
                     key,
                     depth: TREE_DEPTH,
                     log_odds: v,
@@ -878,7 +987,7 @@ impl<S: AsRef<[Node]>> Octree<S> {
         if n[0].b == UNKNOWN {
             return 0;
         }
-        1 + count_nodes(n, n[0].a, 0)
+        1 + count_nodes(n, n[0], 0)
     }
 
     /// Number of leaves (voxels and pruned nodes); walks the tree.
@@ -888,7 +997,7 @@ impl<S: AsRef<[Node]>> Octree<S> {
 
     /// Bytes of the pool in use: the root and every live block.
     pub fn bytes_used(&self) -> usize {
-        8 * (1 + 8 * self.al.inner as usize + 4 * self.al.leaf as usize)
+        8 * (1 + 8 * self.al.inner as usize + 4 * self.al.full as usize + self.al.compact as usize)
     }
 
     /// Bytes of the whole pool.
@@ -901,28 +1010,29 @@ impl<S: AsRef<[Node]>> Octree<S> {
         self.bytes_used() / 8
     }
 
-    /// Live inner blocks (8 cells each) and leaf blocks (4 cells each).
-    pub fn blocks_used(&self) -> (usize, usize) {
-        (self.al.inner as usize, self.al.leaf as usize)
+    /// Live blocks: inner (8 cells each), full voxel blocks (4 cells) and
+    /// compact voxel blocks (1 cell).
+    pub fn blocks_used(&self) -> (usize, usize, usize) {
+        (self.al.inner as usize, self.al.full as usize, self.al.compact as usize)
     }
 }
 
-fn count_nodes(n: &[Node], b: u32, d: u8) -> usize {
-    if b == NONE {
+fn count_nodes(n: &[Node], p: Node, d: u8) -> usize {
+    if p.a == NONE {
         return 0;
     }
     let mut c = 0;
     if d + 1 == TREE_DEPTH {
-        for j in 0..8 {
-            if leaf_bits(n, b, j) != UNKNOWN {
+        for x in leaf_values(n, p) {
+            if x != UNKNOWN {
                 c += 1;
             }
         }
     } else {
         for j in 0..8 {
-            let ch = n[b as usize + j];
+            let ch = n[p.a as usize + j];
             if ch.b != UNKNOWN {
-                c += 1 + count_nodes(n, ch.a, d + 1);
+                c += 1 + count_nodes(n, ch, d + 1);
             }
         }
     }
@@ -1027,9 +1137,9 @@ mod tests {
         let root = t.search_depth(k, 0).unwrap();
         assert_eq!(root.log_odds, v);
         assert!(!root.is_leaf);
-        // 15 inner blocks and one leaf block.
-        assert_eq!(t.blocks_used(), (15, 1));
-        assert_eq!(t.bytes_used(), 8 * (1 + 15 * 8 + 4));
+        // 15 inner blocks and one compact voxel block.
+        assert_eq!(t.blocks_used(), (15, 0, 1));
+        assert_eq!(t.bytes_used(), 8 * (1 + 15 * 8 + 1));
     }
 
     #[test]
@@ -1068,7 +1178,7 @@ mod tests {
         let leaf = t.search(base).unwrap();
         assert_eq!(leaf.depth, 15);
         assert_eq!(leaf.key, base.at_depth(15));
-        assert_eq!(t.blocks_used(), (15, 0));
+        assert_eq!(t.blocks_used(), (15, 0, 0));
         // Updating one voxel expands it again; the siblings keep the value.
         let k = base.child(3, 15);
         t.integrate(k, true).unwrap();
@@ -1144,21 +1254,26 @@ mod tests {
 
     #[test]
     fn capacity_exhaustion_is_an_error_and_the_tree_stays_valid() {
-        // Root + 15 inner blocks + 1 leaf block = 125 cells: one path exactly.
-        let mut t = tree(125, 0.01);
+        // Root + 15 inner blocks + 1 compact voxel block = 122 cells: one path.
+        let mut t = tree(122, 0.01);
         let k1 = Key::new(10, 10, 10);
         t.integrate(k1, true).unwrap();
         let cells = t.pool_cells_used();
-        assert_eq!(cells, 125);
-        // A sibling voxel fits (same leaf block); a far voxel does not.
+        assert_eq!(cells, 122);
+        // A sibling voxel with a second value fits (same compact block)...
         let mut k2 = k1;
         k2.0[0] ^= 1;
         t.integrate(k2, false).unwrap();
+        // ...a third value needs a full block, a far voxel a new path: no room.
+        let mut k3 = k1;
+        k3.0[1] ^= 1;
+        assert_eq!(t.set_log_odds(k3, 1.0), Err(OctreeError::OutOfNodes));
         let far = Key::new(60000, 60000, 60000);
         assert_eq!(t.integrate(far, true), Err(OctreeError::OutOfNodes));
         // Nothing changed, nothing leaked, queries still work.
         assert_eq!(t.pool_cells_used(), cells);
         assert_eq!(t.occupancy(far), Occupancy::Unknown);
+        assert_eq!(t.occupancy(k3), Occupancy::Unknown);
         assert_eq!(t.occupancy(k1), Occupancy::Occupied);
         assert_eq!(t.occupancy(k2), Occupancy::Free);
         assert_eq!(t.num_nodes(), 18);
@@ -1173,6 +1288,39 @@ mod tests {
     }
 
     #[test]
+    fn voxel_blocks_switch_between_compact_and_full() {
+        let mut t = tree(1000, 0.01);
+        let base = Key::new(500, 600, 700).at_depth(15);
+        let m = *t.log_odds_model();
+        t.integrate(base.child(0, 15), true).unwrap();
+        t.integrate(base.child(1, 15), false).unwrap();
+        assert_eq!(t.blocks_used(), (15, 0, 1));
+        // A third distinct value: a full block of four cells.
+        t.set_log_odds(base.child(2, 15), 1.5).unwrap();
+        assert_eq!(t.blocks_used(), (15, 1, 0));
+        assert_eq!(t.bytes_used(), 8 * (1 + 15 * 8 + 4));
+        assert_eq!(t.log_odds(base.child(0, 15)), Some(m.hit));
+        assert_eq!(t.log_odds(base.child(1, 15)), Some(m.miss));
+        assert_eq!(t.log_odds(base.child(2, 15)), Some(1.5));
+        assert_eq!(t.log_odds(base.child(3, 15)), None);
+        // Back to two values: compact again, in place.
+        t.set_log_odds(base.child(2, 15), m.hit).unwrap();
+        assert_eq!(t.blocks_used(), (15, 0, 1));
+        assert_eq!(t.log_odds(base.child(2, 15)), Some(m.hit));
+        // The max is the node's value; filling all eight with one value prunes.
+        assert_eq!(t.search_depth(base, 15).unwrap().log_odds, m.hit);
+        for j in 0..8 {
+            t.set_log_odds(base.child(j, 15), -1.0).unwrap();
+        }
+        assert_eq!(t.blocks_used(), (15, 0, 0));
+        assert_eq!(t.search(base.child(5, 15)).unwrap().depth, 15);
+        // Freed cells are reused for the next blocks.
+        let used = t.pool_cells_used();
+        t.set_log_odds(base.child(4, 15), 2.0).unwrap();
+        assert_eq!(t.pool_cells_used(), used + 1);
+    }
+
+    #[test]
     fn partial_path_failure_releases_blocks() {
         // Room for the root block chain only partially.
         let mut t = tree(60, 0.01);
@@ -1182,7 +1330,7 @@ mod tests {
         );
         assert!(t.is_empty());
         assert_eq!(t.bytes_used(), 8);
-        assert_eq!(t.blocks_used(), (0, 0));
+        assert_eq!(t.blocks_used(), (0, 0, 0));
     }
 
     #[test]
