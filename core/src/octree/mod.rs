@@ -18,9 +18,9 @@
 //! [`Octree<S>`] works on caller-owned storage `S: AsRef<[Node]> + AsMut<[Node]>`
 //! — a `Vec<Node>` or `Box<[Node]>` on the host, a `&'static mut [Node]` or an
 //! array in firmware. A [`Node`] is 8 bytes (`size_of::<Node>() == 8`); inner
-//! nodes' children live in blocks of eight nodes, voxels in blocks of eight
-//! `f32` (four nodes), recycled through free lists when pruning (see
-//! [`tree`]). A full pool is [`OctreeError::OutOfNodes`] /
+//! nodes' children live in blocks of eight nodes, the eight voxels of a
+//! depth-15 node in one cell (two values at most, as after a scan) or four,
+//! recycled through free lists when pruning (see [`tree`]). A full pool is [`OctreeError::OutOfNodes`] /
 //! [`IntegrateError::OutOfNodes`]; the tree stays valid and the error says how
 //! many voxel updates went in. Neither integrator allocates: their working
 //! memory is caller-owned scratch ([`RaycastIntegrator::new`],
@@ -87,7 +87,7 @@
 //!
 //! # Interchange
 //! [`write_bt`] / [`read_bt`]: OctoMap's binary `.bt` (`OcTree`), readable by
-//! `octovis`, ROS and OctoMap's tools. [`compare`] counts voxel-level
+//! `octovis`, ROS and OctoMap's tools. [`compare()`] counts voxel-level
 //! agreement between two maps.
 
 pub mod bt;

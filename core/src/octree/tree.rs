@@ -3,19 +3,22 @@
 //!
 //! ## Layout
 //! The pool is a slice of [`Node`]s (8 bytes, `align 4`). Slot 0 is the root.
-//! Every other slot belongs to a *block* holding the children of one node:
+//! Every other cell belongs to a *block* holding the children of one node:
 //!
 //! - an **inner block** is 8 consecutive nodes, one per child of a node at
 //!   depth 0..=14; each child slot holds `(first index of its own children's
 //!   block or NONE, log-odds bits)`;
-//! - a **leaf block** is 4 consecutive nodes holding the 8 log-odds values of
-//!   the depth-16 children of a depth-15 node, two per node (voxels have no
-//!   children, so they need no index).
+//! - the 8 voxels (depth 16) under a depth-15 node live in a **compact
+//!   block** of one cell while they hold at most two distinct known values
+//!   (2 bits per voxel: unknown / the node's own value, which is their
+//!   maximum / the value stored in the cell) — always the case after a
+//!   single scan — and in a **full block** of 4 cells (8 `f32`) otherwise.
+//!   The depth-15 slot's index carries a tag bit telling which.
 //!
 //! An unknown child is a reserved NaN bit pattern. Freed blocks (after
-//! pruning) go on one free list per block size; a free inner block is split
-//! into two leaf blocks when no leaf block is left. Bytes in use are
-//! `8 · (1 + 8 · inner blocks + 4 · leaf blocks)`.
+//! pruning) go on one free list per block size (8, 4, 1 cells); a larger free
+//! block is split when a smaller one is needed. Bytes in use are
+//! `8 · (1 + 8 · inner + 4 · full + compact)`.
 //!
 //! ## Invariants
 //! A slot with children has at least one known child and holds the maximum of
