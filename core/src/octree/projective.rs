@@ -510,9 +510,6 @@ struct BoxView {
     v1: i32,
     /// The padded projection lies inside the image.
     inside: bool,
-    /// Projected centre, pixels (valid when the centre is in front).
-    cu: f32,
-    cv: f32,
 }
 
 struct ProjSweep<'a> {
@@ -669,13 +666,6 @@ impl<'a> ProjSweep<'a> {
         if u0 > u1 || v0 > v1 {
             return None;
         }
-        let h = 0.5 * size as f32;
-        let cc = base + self.rt * Vec3::new(h, h, h);
-        let (cu, cv) = if cc.z > NEAR {
-            to_pixel(&self.k, cc.x / cc.z, cc.y / cc.z)
-        } else {
-            (-1.0, -1.0)
-        };
         Some(BoxView {
             lo,
             size: size as f32,
@@ -686,8 +676,6 @@ impl<'a> ProjSweep<'a> {
             v0,
             v1,
             inside,
-            cu,
-            cv,
         })
     }
 
@@ -783,8 +771,17 @@ impl<'a> ProjSweep<'a> {
         let w = self.lay.w;
         if hint & NO_ENDPOINT != 0 || b.zmax < mn {
             // Only a crossing ray is needed: try the pixel nearest the centre.
-            let (cu, cv) = ((b.cu + 0.5) as i32, (b.cv + 0.5) as i32);
-            if cu >= b.u0
+            let h = 0.5 * b.size;
+            let cc = self.rt * Vec3::new(b.lo[0] + h, b.lo[1] + h, b.lo[2] + h);
+            let (pu, pv) = if cc.z > NEAR {
+                to_pixel(&self.k, cc.x / cc.z, cc.y / cc.z)
+            } else {
+                (-1.0, -1.0)
+            };
+            let (cu, cv) = ((pu + 0.5) as i32, (pv + 0.5) as i32);
+            if pu >= -0.5
+                && pv >= -0.5
+                && cu >= b.u0
                 && cu <= b.u1
                 && cv >= b.v0
                 && cv <= b.v1
