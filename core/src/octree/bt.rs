@@ -518,7 +518,9 @@ fn read_node(
             };
         }
         // Kept as stored (no pruning), as OctoMap's reader keeps it.
-        return c.store_leaves(s, &vals, false).map_err(|_| BtError::OutOfNodes);
+        return c
+            .store_leaves(s, &vals, false)
+            .map_err(|_| BtError::OutOfNodes);
     }
     let b = c.alloc_children().ok_or(BtError::OutOfNodes)?;
     c.n[s as usize].a = b;

@@ -399,7 +399,12 @@ impl<'p> Ctx<'p> {
     /// Only a switch from compact (or none) to full, or from none to compact,
     /// allocates; when that fails nothing changes. Rewriting a slot's own
     /// values never allocates.
-    pub(crate) fn store_leaves(&mut self, s: u32, vals: &[u32; 8], prune: bool) -> Result<(), OctreeError> {
+    pub(crate) fn store_leaves(
+        &mut self,
+        s: u32,
+        vals: &[u32; 8],
+        prune: bool,
+    ) -> Result<(), OctreeError> {
         let old = self.n[s as usize].a;
         let mut count = 0u32;
         let mut max = -f32::MAX;
@@ -498,7 +503,10 @@ impl<'p> Ctx<'p> {
                 b: vals[2 * m + 1],
             };
         }
-        self.n[s as usize] = Node { a: blk, b: max_bits };
+        self.n[s as usize] = Node {
+            a: blk,
+            b: max_bits,
+        };
         Ok(())
     }
 
@@ -570,7 +578,13 @@ impl<'p> Ctx<'p> {
     /// voxels become known), adding the voxels updated to `done`. Voxels of a
     /// depth-15 node whose values need a bigger block than the pool has are
     /// left as they were (`OutOfNodes`); every other voxel is updated.
-    pub(crate) fn update_subtree(&mut self, s: u32, d: u8, delta: f32, done: &mut u64) -> Result<(), OctreeError> {
+    pub(crate) fn update_subtree(
+        &mut self,
+        s: u32,
+        d: u8,
+        delta: f32,
+        done: &mut u64,
+    ) -> Result<(), OctreeError> {
         let node = self.n[s as usize];
         if node.a == NONE {
             self.n[s as usize].b = self.lo.update(known(node.b), delta).to_bits();
@@ -646,7 +660,11 @@ impl<'p> Ctx<'p> {
 
     /// Top-down sweep from the root driven by `sw`. On pool exhaustion the
     /// sweep stops; every node on the way out is canonicalised.
-    pub(crate) fn sweep<W: Sweep>(&mut self, sw: &mut W, count: &mut SweepCount) -> Result<(), OctreeError> {
+    pub(crate) fn sweep<W: Sweep>(
+        &mut self,
+        sw: &mut W,
+        count: &mut SweepCount,
+    ) -> Result<(), OctreeError> {
         self.sweep_node(0, 0, Key([0, 0, 0]), 0, sw, count)
     }
 
@@ -1016,7 +1034,11 @@ impl<S: AsRef<[Node]>> Octree<S> {
     /// Live blocks: inner (8 cells each), full voxel blocks (4 cells) and
     /// compact voxel blocks (1 cell).
     pub fn blocks_used(&self) -> (usize, usize, usize) {
-        (self.al.inner as usize, self.al.full as usize, self.al.compact as usize)
+        (
+            self.al.inner as usize,
+            self.al.full as usize,
+            self.al.compact as usize,
+        )
     }
 }
 
