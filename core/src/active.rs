@@ -49,6 +49,7 @@ use crate::perception::{
     PerceptionConfig, PerceptionError, Scan,
 };
 use crate::rng::Prng;
+use crate::snapshot::{Reader, SnapshotError, Writer};
 use crate::surface::SurfacePoint;
 use crate::views::ViewSet;
 
@@ -566,6 +567,29 @@ fn frame_is_usable(frame: &DepthFrame<'_>) -> bool {
         && frame.image.data().iter().any(|&d| d != 0)
 }
 
+impl<const K: usize, const C: usize> ActiveVision<'_, K, C> {
+    fn try_restore(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        self.octree.restore(r)?;
+        self.cloud.restore(r)?;
+        let n = r.take_len(self.surface.len())?;
+        for slot in self.surface[..n].iter_mut() {
+            *slot = r.take()?;
+        }
+        self.surface_len = n;
+        self.table = r.take()?;
+        self.eyes = r.take()?;
+        if r.take_len(self.grasps.len())? != self.grasps.len() {
+            return Err(SnapshotError::Mismatch);
+        }
+        for slot in self.grasps.iter_mut() {
+            *slot = r.take()?;
+        }
+        self.integrated_frames = r.take()?;
+        self.degraded_frames = r.take()?;
+        Ok(())
+    }
+}
+
 impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
     fn view_count(&self) -> usize {
         self.views.len()
@@ -818,6 +842,32 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
             cloud_points: self.cloud.len() as u32,
             resolution: self.cfg.resolution as f32,
         }
+    }
+
+    fn save(&self, w: &mut Writer<'_>) -> Result<(), SnapshotError> {
+        self.octree.save(w)?;
+        self.cloud.save(w)?;
+        w.put_len(self.surface_len)?;
+        for p in self.surface.get(..self.surface_len).unwrap_or(&[]) {
+            w.put(p)?;
+        }
+        w.put(&self.table)?;
+        w.put(&self.eyes)?;
+        w.put_len(self.grasps.len())?;
+        for g in self.grasps.iter() {
+            w.put(g)?;
+        }
+        w.put(&self.integrated_frames)?;
+        w.put(&self.degraded_frames)?;
+        Ok(())
+    }
+
+    fn restore(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        let res = self.try_restore(r);
+        if res.is_err() {
+            self.reset();
+        }
+        res
     }
 
     fn reset(&mut self) {

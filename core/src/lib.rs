@@ -12,6 +12,7 @@
 //! - [`math`]: the scalar and geometry types shared by every module.
 //! - [`nbv`]: view selection — u1 (Eqs 2–6), u2 (Eqs 7–14), κ and p_collision (Eqs 15–17).
 //! - [`rng`]: the seeded PRNG every random draw comes from.
+//! - [`snapshot`]: checkpoints — the framed, checksummed image of the whole state.
 //! - [`camera`]: pinhole intrinsics with Brown–Conrady distortion.
 //! - [`clock`]: the caller-supplied notion of time.
 //! - [`controller`]: the phase state machine of Algorithm 5 (sans-IO).
@@ -46,5 +47,6 @@ pub mod nbv;
 pub mod octree;
 pub mod perception;
 pub mod rng;
+pub mod snapshot;
 pub mod surface;
 pub mod views;

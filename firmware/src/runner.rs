@@ -158,9 +158,19 @@ where
         }
     }
 
-    /// One turn of the loop. Appends the trace events it produced to
-    /// `events`.
+    /// One turn of the loop: [`Runner::progress`] then [`Runner::dispatch`].
+    /// Appends the trace events it produced to `events`.
     pub fn tick(&mut self, events: &mut Vec<TraceEvent>) {
+        self.progress(events);
+        self.dispatch(events);
+    }
+
+    /// The first half of a tick: makes progress on what the devices are
+    /// doing and feeds any result (or a passed deadline) to the controller.
+    /// Between this and [`Runner::dispatch`] no device is busy on the
+    /// controller's behalf whenever this fed it an input: the point where the
+    /// console steps stop and checkpoints are taken.
+    pub fn progress(&mut self, events: &mut Vec<TraceEvent>) {
         self.stats.ticks += 1;
         let now = self.now();
         self.progress_devices(now);
@@ -180,14 +190,23 @@ where
         while let Some(e) = self.controller.poll_event() {
             events.push(e);
         }
-        // A timeout or fault may have abandoned the device's task: follow
-        // the controller's wait.
+    }
+
+    /// The second half of a tick: starts the controller's next command, if
+    /// any, on the devices.
+    pub fn dispatch(&mut self, events: &mut Vec<TraceEvent>) {
+        let now = self.now();
         if let Some(cmd) = self.controller.poll_command(now) {
             self.start(now, cmd);
         }
         while let Some(e) = self.controller.poll_event() {
             events.push(e);
         }
+    }
+
+    /// True when no device is busy on the controller's behalf.
+    pub fn devices_idle(&self) -> bool {
+        self.busy == Busy::Idle
     }
 
     fn progress_devices(&mut self, now: Instant) {

@@ -332,6 +332,22 @@ impl SimArm {
         self.with_state(|s| s.pose_at(now))
     }
 
+    /// True while a motion is planned or has not settled.
+    pub fn is_moving(&self) -> bool {
+        !self.has_arrived()
+    }
+
+    /// Puts the arm at rest with the camera at `pose` now (resuming from a
+    /// checkpoint).
+    pub fn place(&mut self, pose: Pose) {
+        let now = self.clock.now();
+        self.with_state(|s| {
+            s.rest = pose;
+            s.segments.clear();
+            s.settle_until = now;
+        });
+    }
+
     /// Stops at the current pose.
     pub fn halt(&mut self) {
         let now = self.clock.now();

@@ -430,6 +430,11 @@ impl SimCamera {
         self.frames
     }
 
+    /// Makes the next capture frame `n` (resuming from a checkpoint).
+    pub fn set_frame_count(&mut self, n: u64) {
+        self.frames = n;
+    }
+
     /// Captures the next frame of `scene` from `world_from_camera`.
     pub fn capture(
         &mut self,

@@ -90,6 +90,25 @@ impl SimDepthCamera {
     pub fn scene(&self) -> &Scene {
         &self.scene
     }
+
+    /// `(frames rendered, frames delivered)`: with the noise seed, all that
+    /// decides the next frame (for checkpoints).
+    pub fn counters(&self) -> (u64, u32) {
+        (self.camera.frame_count(), self.frame_id)
+    }
+
+    /// True while a requested frame has not been delivered.
+    pub fn is_capturing(&self) -> bool {
+        self.pending.is_some()
+    }
+
+    /// Resumes the counters saved by [`SimDepthCamera::counters`], dropping
+    /// any frame in flight.
+    pub fn restore_counters(&mut self, rendered: u64, delivered: u32) {
+        self.camera.set_frame_count(rendered);
+        self.frame_id = delivered;
+        self.pending = None;
+    }
 }
 
 impl hal_camera::ErrorType for SimDepthCamera {

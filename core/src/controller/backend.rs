@@ -15,6 +15,7 @@
 use crate::depth::DepthFrame;
 use crate::math::Pose;
 use crate::rng::Prng;
+use crate::snapshot::{Reader, SnapshotError, Writer};
 
 /// Index of a view in the candidate set Ξ.
 pub type ViewId = u8;
@@ -213,6 +214,21 @@ pub trait Backend {
 
     /// Forgets Γ, Λ and every grasp (a new trial).
     fn reset(&mut self);
+
+    /// Writes Γ, Λ, Ω and every held grasp into a checkpoint (see
+    /// [`crate::snapshot`]). The default refuses: a backend that cannot be
+    /// checkpointed says so.
+    fn save(&self, w: &mut Writer<'_>) -> Result<(), SnapshotError> {
+        let _ = w;
+        Err(SnapshotError::Unsupported)
+    }
+
+    /// Reads back what [`Backend::save`] wrote. On `Err` the backend's state
+    /// is unspecified but valid; the controller then resets it.
+    fn restore(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        let _ = r;
+        Err(SnapshotError::Unsupported)
+    }
 }
 
 #[cfg(test)]

@@ -36,9 +36,14 @@ use super::trace::{Device, Event, TraceEvent, ViewRule};
 use crate::clock::Instant;
 use crate::depth::DepthFrame;
 use crate::rng::Prng;
+use crate::snapshot::{Reader, SnapshotError, Writer};
 
 /// Capacity of the trace queue between drains.
 pub const TRACE_QUEUE: usize = 16;
+
+/// Tags of the controller's and the backend's sections of a snapshot.
+const SECTION_CONTROLLER: u32 = 0x4354_524c;
+const SECTION_BACKEND: u32 = 0x4241_434b;
 
 /// Capacity of T.
 pub const MAX_TRAJECTORIES: usize = MAX_VIEWS;
@@ -255,6 +260,102 @@ impl<B: Backend> Controller<B> {
     pub fn set_config(&mut self, config: Config) -> Result<(), ConfigError> {
         config.validate()?;
         self.config = config;
+        Ok(())
+    }
+
+    /// Writes the controller's whole state — configuration, seed, the three
+    /// PRNG streams, the bookkeeping (phase, V, T, the chosen grasp…), the
+    /// clock, the undrained trace events — and then the backend's (Γ, Λ, Ω,
+    /// the held grasps) into `w`.
+    pub fn save_into(&self, w: &mut Writer<'_>) -> Result<(), SnapshotError> {
+        w.put(&SECTION_CONTROLLER)?;
+        w.put(&self.config)?;
+        w.put(&self.seed)?;
+        w.put(&self.rng_select)?;
+        w.put(&self.rng_perception)?;
+        w.put(&self.rng_planner)?;
+        w.put(&self.state)?;
+        w.put(&self.now)?;
+        w.put_len(self.trace.len())?;
+        for e in self.trace.iter() {
+            w.put(e)?;
+        }
+        w.put(&SECTION_BACKEND)?;
+        self.backend.save(w)
+    }
+
+    /// A complete snapshot of the controller in `buf`; returns its length.
+    pub fn save(&self, buf: &mut [u8]) -> Result<usize, SnapshotError> {
+        let mut w = Writer::new(buf)?;
+        self.save_into(&mut w)?;
+        w.finish()
+    }
+
+    /// Reads back what [`Controller::save_into`] wrote. On `Err` the
+    /// controller starts fresh: it is reset to the start of a trial with its
+    /// current seed (nothing of a bad snapshot survives).
+    pub fn restore_from(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        let res = self.try_restore(r);
+        if res.is_err() {
+            let (now, seed) = (self.now, self.seed);
+            self.reset(now, seed);
+        }
+        res
+    }
+
+    fn try_restore(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        if r.take::<u32>()? != SECTION_CONTROLLER {
+            return Err(SnapshotError::Malformed);
+        }
+        let config: Config = r.take()?;
+        config.validate().map_err(|_| SnapshotError::Malformed)?;
+        let seed: u64 = r.take()?;
+        let rng_select: Prng = r.take()?;
+        let rng_perception: Prng = r.take()?;
+        let rng_planner: Prng = r.take()?;
+        let state: State = r.take()?;
+        let now: Instant = r.take()?;
+        let n = r.take_len(TRACE_QUEUE)?;
+        let mut trace = heapless::Deque::new();
+        for _ in 0..n {
+            let e: TraceEvent = r.take()?;
+            trace.push_back(e).map_err(|_| SnapshotError::Mismatch)?;
+        }
+        if state.order.iter().any(|&v| v as usize >= self.backend.view_count()) {
+            return Err(SnapshotError::Mismatch);
+        }
+        if r.take::<u32>()? != SECTION_BACKEND {
+            return Err(SnapshotError::Malformed);
+        }
+        self.backend.restore(r)?;
+        self.config = config;
+        self.seed = seed;
+        self.rng_select = rng_select;
+        self.rng_perception = rng_perception;
+        self.rng_planner = rng_planner;
+        self.state = state;
+        self.now = now;
+        self.trace = trace;
+        Ok(())
+    }
+
+    /// Resumes from a snapshot written by [`Controller::save`]. On `Err` the
+    /// controller starts fresh (see [`Controller::restore_from`]).
+    pub fn restore(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let mut r = match Reader::open(bytes) {
+            Ok(r) => r,
+            Err(e) => {
+                let (now, seed) = (self.now, self.seed);
+                self.reset(now, seed);
+                return Err(e);
+            }
+        };
+        self.restore_from(&mut r)?;
+        if let Err(e) = r.finish() {
+            let (now, seed) = (self.now, self.seed);
+            self.reset(now, seed);
+            return Err(e);
+        }
         Ok(())
     }
 

@@ -35,7 +35,7 @@ pub struct Contact {
 }
 
 /// The chosen grasp with what the view selection and the executor need.
-#[derive(Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct GraspPlan<const M: usize = CONTACT_CAPACITY> {
     /// The candidate.
     pub candidate: Candidate,

@@ -33,6 +33,7 @@
 use super::key::{Grid, GridError, Key, TREE_DEPTH, cells_per_axis};
 use super::params::{LogOddsModel, OccupancyParams, ParamError, bernoulli_entropy, probability};
 use crate::math::Vec3;
+use crate::snapshot::{Reader, SnapshotError, Writer};
 
 /// "No children" in a slot's index field.
 pub(crate) const NONE: u32 = u32::MAX;
@@ -797,6 +798,76 @@ impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
     pub fn clear(&mut self) {
         self.pool.as_mut()[0] = Node::EMPTY;
         self.al = Alloc::new();
+    }
+
+    /// Writes the tree into a checkpoint: its configuration, the allocator
+    /// and the used part of the pool, node for node (the free lists live in
+    /// the pool), so [`Octree::restore`] rebuilds it bit for bit.
+    pub fn save(&self, w: &mut Writer<'_>) -> Result<(), SnapshotError> {
+        let used = self.al.bump as usize;
+        let pool = self.pool.as_ref();
+        let nodes = pool.get(..used).ok_or(SnapshotError::Malformed)?;
+        w.put(&self.grid.resolution())?;
+        w.put(&self.params)?;
+        let a = &self.al;
+        for v in [a.bump, a.free8, a.free4, a.free1, a.inner, a.full, a.compact] {
+            w.put_u32(v)?;
+        }
+        for n in nodes {
+            w.put_u32(n.a)?;
+            w.put_u32(n.b)?;
+        }
+        Ok(())
+    }
+
+    /// Reads back what [`Octree::save`] wrote. The snapshot must have the
+    /// same resolution and sensor model and fit the pool
+    /// ([`SnapshotError::Mismatch`] otherwise). On `Err` the tree is emptied.
+    pub fn restore(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        let res = self.try_restore(r);
+        if res.is_err() {
+            self.clear();
+        }
+        res
+    }
+
+    fn try_restore(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        let resolution: f64 = r.take()?;
+        let params: OccupancyParams = r.take()?;
+        if resolution.to_bits() != self.grid.resolution().to_bits() || params != self.params {
+            return Err(SnapshotError::Mismatch);
+        }
+        let cap = self.pool.as_ref().len();
+        let mut f = [0u32; 7];
+        for v in f.iter_mut() {
+            *v = r.take_u32()?;
+        }
+        let [bump, free8, free4, free1, inner, full, compact] = f;
+        if bump == 0 || bump as usize > cap {
+            return Err(SnapshotError::Mismatch);
+        }
+        // Every link must stay inside the used part of the pool.
+        for l in [free8, free4, free1] {
+            if l != NONE && l >= bump {
+                return Err(SnapshotError::Malformed);
+            }
+        }
+        let bytes = r.take_bytes(bump as usize * 8)?;
+        let pool = self.pool.as_mut();
+        for (n, b) in pool.iter_mut().zip(bytes.chunks_exact(8)) {
+            n.a = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            n.b = u32::from_le_bytes([b[4], b[5], b[6], b[7]]);
+        }
+        self.al = Alloc {
+            bump,
+            free8,
+            free4,
+            free1,
+            inner,
+            full,
+            compact,
+        };
+        Ok(())
     }
 
     /// Empties the tree and changes its resolution.

@@ -19,6 +19,7 @@
 use super::backproject::{Scan, is_valid};
 use super::segment::Label;
 use crate::math::{Aabb, Vec3, is_finite3};
+use crate::snapshot::{Reader, SnapshotError, Writer};
 
 const EMPTY_SLOT: u32 = u32::MAX;
 /// Voxel coordinates are biased by this and packed in 21 bits per axis.
@@ -240,6 +241,67 @@ impl<'a> ObjectCloud<'a> {
     /// the cloud is.
     pub fn bounds(&self) -> Aabb {
         self.bounds
+    }
+
+    /// Writes the cloud into a checkpoint: voxel size, the points, the hash
+    /// table and the counters, so [`ObjectCloud::restore`] rebuilds it bit
+    /// for bit.
+    pub fn save(&self, w: &mut Writer<'_>) -> Result<(), SnapshotError> {
+        w.put(&self.voxel)?;
+        w.put(&self.dropped)?;
+        w.put(&self.bounds.min)?;
+        w.put(&self.bounds.max)?;
+        w.put_len(self.len)?;
+        for p in self.points() {
+            w.put(p)?;
+        }
+        w.put_len(self.table.len())?;
+        for &t in self.table.iter() {
+            w.put_u32(t)?;
+        }
+        Ok(())
+    }
+
+    /// Reads back what [`ObjectCloud::save`] wrote; the snapshot must have
+    /// this cloud's voxel size, table length and fit its capacity
+    /// ([`SnapshotError::Mismatch`] otherwise). On `Err` the cloud is emptied.
+    pub fn restore(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        let res = self.try_restore(r);
+        if res.is_err() {
+            self.clear();
+        }
+        res
+    }
+
+    fn try_restore(&mut self, r: &mut Reader<'_>) -> Result<(), SnapshotError> {
+        let voxel: f32 = r.take()?;
+        if voxel.to_bits() != self.voxel.to_bits() {
+            return Err(SnapshotError::Mismatch);
+        }
+        let dropped: u64 = r.take()?;
+        let min: Vec3 = r.take()?;
+        let max: Vec3 = r.take()?;
+        let len = r.take_len(self.points.len())?;
+        for slot in self.points[..len].iter_mut() {
+            *slot = r.take()?;
+        }
+        let tlen = r.take_len(self.table.len())?;
+        if tlen != self.table.len() {
+            return Err(SnapshotError::Mismatch);
+        }
+        let bytes = r.take_bytes(tlen * 4)?;
+        for (t, b) in self.table.iter_mut().zip(bytes.chunks_exact(4)) {
+            let v = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
+            // A slot names a point or is empty; nothing else may enter.
+            if v != EMPTY_SLOT && v as usize >= len {
+                return Err(SnapshotError::Malformed);
+            }
+            *t = v;
+        }
+        self.len = len;
+        self.dropped = dropped;
+        self.bounds = Aabb { min, max };
+        Ok(())
     }
 
     /// Empties the cloud, keeping its storage and voxel size.
