@@ -5,5 +5,7 @@
 #![warn(missing_docs)]
 
 pub mod eval;
+#[cfg(feature = "hw")]
+pub mod hw;
 pub mod runner;
 pub mod trial;

@@ -30,6 +30,13 @@ enum Command {
     Scenes(cmd::scenes::ScenesArgs),
     /// Render views of Ξ of a simulated scene and write the object cloud Γ (PLY).
     Cloud(cmd::cloud::CloudArgs),
+    /// The hardware path: a trial on the Carmine and DLR/HIT II drivers
+    /// (feature `hw`).
+    #[cfg(feature = "hw")]
+    Hw {
+        #[command(subcommand)]
+        what: cmd::hw::HwCommand,
+    },
     /// Benchmarks of the core's stages.
     Bench {
         #[command(subcommand)]
@@ -77,6 +84,8 @@ fn main() -> std::process::ExitCode {
             Command::Map(a) => cmd::map::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
+            #[cfg(feature = "hw")]
+            Command::Hw { what } => cmd::hw::run(&what),
             Command::Bench { what } => match what {
                 BenchWhat::Map(a) => cmd::bench::run_map(&a),
                 BenchWhat::Perception { scene, runs, json } => {

@@ -25,7 +25,9 @@ use gazegrasp_core::perception::{CloudPoint, IndexEntry, Label, SpatialIndex};
 use gazegrasp_core::rng::Prng;
 use gazegrasp_core::surface::SurfacePoint;
 use gazegrasp_core::views::ViewSet;
-use gazegrasp_sim::arm::{ArmConfig, SimArm, SimClock};
+use gazegrasp_hal::camera::DepthCamera;
+use gazegrasp_hal::hand::Hand;
+use gazegrasp_sim::arm::{ArmConfig, SimArm, SimClock, Wrist};
 use gazegrasp_sim::camera::CarmineConfig;
 use gazegrasp_sim::camera_device::SimDepthCamera;
 use gazegrasp_sim::hand_device::SimHand;
@@ -237,11 +239,91 @@ pub const TICK: Duration = Duration::from_millis(10);
 /// Sub-stream of the camera noise under the trial seed.
 const STREAM_NOISE: u64 = 0x4e4f_4953;
 
+/// The pieces of the simulated rig that a trial's devices are built from.
+pub struct Rig {
+    /// The scene, with the trial's pose jitter applied.
+    pub scene: Arc<Scene>,
+    /// Ξ, the candidate views.
+    pub views: ViewSet,
+    /// The simulated camera's model (intrinsics, noise).
+    pub camera: CarmineConfig,
+    /// The camera-noise seed derived from the trial seed.
+    pub noise_seed: u64,
+    /// The simulated arm's wrist (the camera pose now).
+    pub wrist: Wrist,
+    /// The trial's virtual clock.
+    pub clock: SimClock,
+}
+
+/// The camera and hand of a trial and how its loop advances time. The arm is
+/// always the simulated [`SimArm`] and the clock the virtual [`SimClock`];
+/// [`run_trial`] uses the simulated camera and hand, the firmware's `hw`
+/// module the hardware drivers.
+pub trait Devices {
+    /// The depth camera.
+    type Camera: DepthCamera;
+    /// The hand.
+    type Hand: Hand;
+
+    /// Builds the camera and the hand.
+    fn build(&mut self, rig: &Rig) -> anyhow::Result<(Self::Camera, Self::Hand)>;
+
+    /// Called after every runner tick: moves the clock on by [`TICK`] (and
+    /// does the devices' periodic work on the way).
+    fn advance<B: Executable>(
+        &mut self,
+        _runner: &mut Runner<B, Self::Camera, SimArm, Self::Hand, SimClock>,
+        clock: &SimClock,
+    ) -> anyhow::Result<()> {
+        clock.advance(TICK);
+        Ok(())
+    }
+
+    /// Called once when the trial is over, before the verdict.
+    fn finish<B: Executable>(
+        &mut self,
+        _runner: &mut Runner<B, Self::Camera, SimArm, Self::Hand, SimClock>,
+        _clock: &SimClock,
+    ) -> anyhow::Result<()> {
+        Ok(())
+    }
+}
+
+/// The simulated camera and hand of [`run_trial`].
+struct SimDevices;
+
+impl Devices for SimDevices {
+    type Camera = SimDepthCamera;
+    type Hand = SimHand;
+
+    fn build(&mut self, rig: &Rig) -> anyhow::Result<(SimDepthCamera, SimHand)> {
+        let camera = SimDepthCamera::new(
+            rig.scene.clone(),
+            rig.camera,
+            rig.noise_seed,
+            rig.wrist.clone(),
+            rig.clock.clone(),
+        )
+        .map_err(|e| anyhow!("camera: {e}"))?;
+        Ok((camera, SimHand::new()))
+    }
+}
+
 /// Runs one trial. `on_event` sees every trace event as it happens (for
 /// printing), with the controller's backend for context.
 pub fn run_trial(
     setup: &TrialSetup,
     models: &[Model],
+    on_event: impl FnMut(&TraceEvent),
+) -> anyhow::Result<TrialReport> {
+    run_trial_with(setup, models, &mut SimDevices, on_event)
+}
+
+/// [`run_trial`] with the camera and hand of `devices`.
+pub fn run_trial_with<D: Devices>(
+    setup: &TrialSetup,
+    models: &[Model],
+    devices: &mut D,
     mut on_event: impl FnMut(&TraceEvent),
 ) -> anyhow::Result<TrialReport> {
     let wall = WallInstant::now();
@@ -267,15 +349,16 @@ pub fn run_trial(
     let clock = SimClock::new(Instant::ZERO);
     let arm = SimArm::new(ArmConfig::default(), clock.clone(), *views.head());
     let noise_seed = Prng::derive(setup.seed, &[STREAM_NOISE]).next_u64();
-    let camera = SimDepthCamera::new(
-        scene.clone(),
-        cam_cfg,
+    let rig = Rig {
+        scene: scene.clone(),
+        views: views.clone(),
+        camera: cam_cfg,
         noise_seed,
-        arm.wrist(),
-        clock.clone(),
-    )
-    .map_err(|e| anyhow!("camera: {e}"))?;
-    let mut runner = Runner::new(controller, camera, arm, SimHand::new(), clock.clone());
+        wrist: arm.wrist(),
+        clock: clock.clone(),
+    };
+    let (camera, hand) = devices.build(&rig)?;
+    let mut runner = Runner::new(controller, camera, arm, hand, clock.clone());
 
     let mut trace = Vec::new();
     let mut fresh = Vec::new();
@@ -295,8 +378,10 @@ pub fn run_trial(
             }
             break;
         }
-        clock.advance(TICK);
+        devices.advance(&mut runner, &clock)?;
     }
+    let sim_time = clock.now().saturating_duration_since(Instant::ZERO);
+    devices.finish(&mut runner, &clock)?;
     let c = runner.controller();
     let summary = c.summary();
     let grasp = summary.grasp.and_then(|g| c.backend().grasp(g).cloned());
@@ -325,7 +410,7 @@ pub fn run_trial(
         reason,
         judgement,
         grasp,
-        sim_time: clock.now().saturating_duration_since(Instant::ZERO),
+        sim_time,
         trial_ms: wall.elapsed().as_secs_f64() * 1e3,
     })
 }

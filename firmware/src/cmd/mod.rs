@@ -5,6 +5,8 @@ pub mod bench_perception;
 pub mod cloud;
 pub mod demo;
 pub mod grasp;
+#[cfg(feature = "hw")]
+pub mod hw;
 pub mod map;
 pub mod run;
 pub mod scan;

@@ -136,7 +136,8 @@ pub fn setup_from(args: &RunArgs) -> anyhow::Result<TrialSetup> {
     Ok(setup)
 }
 
-fn describe(e: &TraceEvent) -> String {
+/// One line describing a trace event.
+pub fn describe(e: &TraceEvent) -> String {
     let head = format!("[{:>8.2}s] {:<10}", e.t_us as f64 * 1e-6, e.phase.name());
     let body = match e.event {
         Event::Started { seed } => format!("trial started, seed {seed}"),
