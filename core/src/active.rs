@@ -844,6 +844,21 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         }
     }
 
+    fn snapshot_bound(&self) -> usize {
+        use core::mem::size_of;
+        let nodes = self.octree.capacity_bytes() / 8;
+        let cloud = self.cloud.capacity();
+        // Raw blocks (nodes, table) at their size; postcard values at most
+        // twice theirs (see `Controller::snapshot_bound`).
+        256 + 8 * nodes + 28
+            + 4 * self.cloud.table_len()
+            + 2 * cloud * size_of::<CloudPoint>()
+            + 2 * self.surface.len() * size_of::<SurfacePoint>()
+            + 2 * self.grasps.len() * size_of::<Option<GraspPlan>>()
+            + 2 * size_of::<Option<perception::Plane>>()
+            + 2 * size_of::<heapless::Vec<(ViewId, Vec3), MAX_VIEWS>>()
+    }
+
     fn save(&self, w: &mut Writer<'_>) -> Result<(), SnapshotError> {
         self.octree.save(w)?;
         self.cloud.save(w)?;

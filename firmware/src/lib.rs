@@ -4,6 +4,7 @@
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
 
+pub mod console;
 pub mod eval;
 #[cfg(feature = "hw")]
 pub mod hw;

@@ -18,6 +18,8 @@ struct Cli {
 enum Command {
     /// Run one complete grasp trial on the simulator (the default command).
     Run(cmd::run::RunArgs),
+    /// The serial console: step the controller line by line (stdin/stdout or --serial).
+    Console(cmd::console::ConsoleArgs),
     /// Record a grasp demonstration on its training object (.ggd file).
     Demo(cmd::demo::DemoArgs),
     /// Build Γ from views, plan grasps, judge the best on the true geometry.
@@ -80,6 +82,7 @@ fn main() -> std::process::ExitCode {
         None => cmd::run::run(&cmd::run::RunArgs::default()),
         Some(c) => match c {
             Command::Run(a) => cmd::run::run(&a),
+            Command::Console(a) => cmd::console::run(&a),
             Command::Demo(a) => cmd::demo::run(&a),
             Command::Grasp(a) => cmd::grasp::run(&a),
             Command::Scan(a) => cmd::scan::run(&a),

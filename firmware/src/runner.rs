@@ -109,6 +109,16 @@ where
     }
 
     /// The camera.
+    pub fn camera(&self) -> &C {
+        &self.camera
+    }
+
+    /// The arm.
+    pub fn arm(&self) -> &A {
+        &self.arm
+    }
+
+    /// The camera, mutably.
     pub fn camera_mut(&mut self) -> &mut C {
         &mut self.camera
     }

@@ -23,6 +23,8 @@ use gazegrasp_core::nbv::grid::{Cell, ZEntry};
 use gazegrasp_core::octree::{Node, ProjectiveIntegrator};
 use gazegrasp_core::perception::{CloudPoint, IndexEntry, Label, SpatialIndex};
 use gazegrasp_core::rng::Prng;
+use gazegrasp_core::snapshot::{Reader, SnapshotError, Writer};
+use gazegrasp_core::math::{Pose, pose_is_finite};
 use gazegrasp_core::surface::SurfacePoint;
 use gazegrasp_core::views::ViewSet;
 use gazegrasp_hal::camera::DepthCamera;
@@ -303,7 +305,8 @@ pub trait Devices {
 }
 
 /// The simulated camera and hand of [`run_trial`].
-struct SimDevices;
+#[derive(Clone, Copy, Debug, Default)]
+pub struct SimDevices;
 
 impl Devices for SimDevices {
     type Camera = SimDepthCamera;
@@ -339,93 +342,396 @@ pub fn run_trial_with<D: Devices>(
     devices: &mut D,
     mut on_event: impl FnMut(&TraceEvent),
 ) -> anyhow::Result<TrialReport> {
-    let wall = WallInstant::now();
-    let mut scene = setup.scene.clone();
-    if let Some(j) = setup.jitter {
-        scene.randomise_poses(setup.seed, 0, j);
+    let mut storage = HostStorage::new(&setup.capacities, setup.pixels());
+    let mut trial = Trial::new(setup, models, &mut storage, devices)?;
+    while trial.advance(&mut on_event)? != Progress::Ended {}
+    trial.finish()
+}
+
+/// Where [`Trial::advance`] stopped.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Progress {
+    /// The controller handled an input (a device result or a passed
+    /// deadline) and emitted trace events; no device is busy. The console
+    /// stops here, and checkpoints are taken here.
+    Handled,
+    /// The trial is over (or hit the simulated-time limit).
+    Ended,
+}
+
+/// A trial in progress: the runner over the production backend and the
+/// devices of `D` on the virtual clock, advanced one controller input at a
+/// time ([`Trial::advance`]) or to the end. [`run_trial`] and the console
+/// both drive it, so a stepped trial is the same trial.
+pub struct Trial<'s, 'd, D: Devices> {
+    runner: Runner<ActiveVision<'s>, D::Camera, SimArm, D::Hand, SimClock>,
+    devices: &'d mut D,
+    scene: Arc<Scene>,
+    clock: SimClock,
+    limit: Instant,
+    trace: Vec<TraceEvent>,
+    fresh: Vec<TraceEvent>,
+    /// The runner has made progress and not yet dispatched.
+    half: bool,
+    ended: bool,
+    sim_time: Option<Duration>,
+    wall: WallInstant,
+}
+
+impl TrialSetup {
+    /// The camera model of the trial (noise on or off).
+    pub fn camera(&self) -> CarmineConfig {
+        if self.noise {
+            CarmineConfig::vga()
+        } else {
+            CarmineConfig::vga().noise_free()
+        }
     }
-    let scene = Arc::new(scene);
-    let views = ViewSet::standard();
-    let cam_cfg = if setup.noise {
-        CarmineConfig::vga()
-    } else {
-        CarmineConfig::vga().noise_free()
-    };
-    let pixels = cam_cfg.intrinsics.pixel_count();
-    let mut storage = HostStorage::new(&setup.capacities, pixels);
-    let planner = Planner::new(PlannerConfig::default());
-    let backend = ActiveVision::new(setup.active, views.clone(), models, planner, storage.lend())
-        .map_err(|e| anyhow!("backend: {e}"))?;
-    let controller = Controller::new(backend, setup.controller, setup.seed)
-        .map_err(|e| anyhow!("configuration: {e}"))?;
 
-    let clock = SimClock::new(Instant::ZERO);
-    let arm = SimArm::new(ArmConfig::default(), clock.clone(), *views.head());
-    let noise_seed = Prng::derive(setup.seed, &[STREAM_NOISE]).next_u64();
-    let rig = Rig {
-        scene: scene.clone(),
-        views: views.clone(),
-        camera: cam_cfg,
-        noise_seed,
-        wrist: arm.wrist(),
-        clock: clock.clone(),
-    };
-    let (camera, hand) = devices.build(&rig)?;
-    let mut runner = Runner::new(controller, camera, arm, hand, clock.clone());
+    /// Pixels of the trial's frames.
+    pub fn pixels(&self) -> usize {
+        self.camera().intrinsics.pixel_count()
+    }
 
-    let mut trace = Vec::new();
-    let mut fresh = Vec::new();
-    let limit = Instant::ZERO.saturating_add(setup.max_sim_time);
-    while !runner.finished() {
-        runner.tick(&mut fresh);
-        for e in fresh.drain(..) {
+    /// The scene with the trial's pose jitter applied.
+    pub fn jittered_scene(&self) -> Scene {
+        let mut scene = self.scene.clone();
+        if let Some(j) = self.jitter {
+            scene.randomise_poses(self.seed, 0, j);
+        }
+        scene
+    }
+}
+
+impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
+    /// Sets up a trial over `storage` (sized for `setup`: see
+    /// [`TrialSetup::pixels`]) with the devices of `devices`.
+    pub fn new(
+        setup: &TrialSetup,
+        models: &'s [Model],
+        storage: &'s mut HostStorage,
+        devices: &'d mut D,
+    ) -> anyhow::Result<Self> {
+        let wall = WallInstant::now();
+        let scene = Arc::new(setup.jittered_scene());
+        let views = ViewSet::standard();
+        let cam_cfg = setup.camera();
+        if storage.scan.len() != cam_cfg.intrinsics.pixel_count() {
+            return Err(anyhow!(
+                "trial storage sized for {} pixels, the camera has {}",
+                storage.scan.len(),
+                cam_cfg.intrinsics.pixel_count()
+            ));
+        }
+        let planner = Planner::new(PlannerConfig::default());
+        let backend =
+            ActiveVision::new(setup.active, views.clone(), models, planner, storage.lend())
+                .map_err(|e| anyhow!("backend: {e}"))?;
+        let controller = Controller::new(backend, setup.controller, setup.seed)
+            .map_err(|e| anyhow!("configuration: {e}"))?;
+
+        let clock = SimClock::new(Instant::ZERO);
+        let arm = SimArm::new(ArmConfig::default(), clock.clone(), *views.head());
+        let noise_seed = Prng::derive(setup.seed, &[STREAM_NOISE]).next_u64();
+        let rig = Rig {
+            scene: scene.clone(),
+            views: views.clone(),
+            camera: cam_cfg,
+            noise_seed,
+            wrist: arm.wrist(),
+            clock: clock.clone(),
+        };
+        let (camera, hand) = devices.build(&rig)?;
+        let runner = Runner::new(controller, camera, arm, hand, clock.clone());
+        Ok(Trial {
+            runner,
+            devices,
+            scene,
+            clock,
+            limit: Instant::ZERO.saturating_add(setup.max_sim_time),
+            trace: Vec::new(),
+            fresh: Vec::new(),
+            half: false,
+            ended: false,
+            sim_time: None,
+            wall,
+        })
+    }
+
+    /// The runner (controller and devices).
+    pub fn runner(&self) -> &Runner<ActiveVision<'s>, D::Camera, SimArm, D::Hand, SimClock> {
+        &self.runner
+    }
+
+    /// The runner, mutably (console commands).
+    pub fn runner_mut(
+        &mut self,
+    ) -> &mut Runner<ActiveVision<'s>, D::Camera, SimArm, D::Hand, SimClock> {
+        &mut self.runner
+    }
+
+    /// The controller.
+    pub fn controller(&self) -> &Controller<ActiveVision<'s>> {
+        self.runner.controller()
+    }
+
+    /// The scene as simulated (with the trial's jitter).
+    pub fn scene(&self) -> &Arc<Scene> {
+        &self.scene
+    }
+
+    /// The virtual clock.
+    pub fn clock(&self) -> &SimClock {
+        &self.clock
+    }
+
+    /// Every trace event so far.
+    pub fn trace(&self) -> &[TraceEvent] {
+        &self.trace
+    }
+
+    /// True once [`Trial::advance`] has returned [`Progress::Ended`].
+    pub fn is_over(&self) -> bool {
+        self.ended
+    }
+
+    fn drain(&mut self, on_event: &mut impl FnMut(&TraceEvent)) {
+        for e in self.fresh.drain(..) {
             on_event(&e);
-            trace.push(e);
+            self.trace.push(e);
         }
-        if clock.now() >= limit {
-            runner.controller_mut().stop(clock.now());
-            runner.tick(&mut fresh);
-            for e in fresh.drain(..) {
-                on_event(&e);
-                trace.push(e);
-            }
-            break;
-        }
-        devices.advance(&mut runner, &clock)?;
     }
-    let sim_time = clock.now().saturating_duration_since(Instant::ZERO);
-    devices.finish(&mut runner, &clock)?;
-    let c = runner.controller();
-    let summary = c.summary();
-    let grasp = summary.grasp.and_then(|g| c.backend().grasp(g).cloned());
-    let (verdict, reason, judgement) = match (summary.phase, &grasp) {
-        (Phase::Done, Some(plan)) => {
-            let j = judge(&scene, plan).context("judging the executed grasp")?;
-            (j.verdict.name().to_string(), j.reason.clone(), Some(j))
+
+    /// Runs the loop until the controller has handled the next input (and
+    /// emitted its trace events) or the trial ends. `on_event` sees every
+    /// trace event as it happens.
+    pub fn advance(
+        &mut self,
+        on_event: &mut impl FnMut(&TraceEvent),
+    ) -> anyhow::Result<Progress> {
+        if self.ended {
+            return Ok(Progress::Ended);
         }
-        (Phase::Failed(r), _) => {
-            let v = match r {
-                gazegrasp_core::controller::FailReason::NoGrasp => "no_grasp",
-                other => other.as_str(),
-            };
-            (v.to_string(), format!("controller failed: {r}"), None)
+        loop {
+            if !self.half {
+                if self.runner.finished() {
+                    self.end()?;
+                    return Ok(Progress::Ended);
+                }
+                self.runner.progress(&mut self.fresh);
+                self.half = true;
+                if !self.fresh.is_empty() {
+                    self.drain(on_event);
+                    return Ok(Progress::Handled);
+                }
+            }
+            self.runner.dispatch(&mut self.fresh);
+            self.half = false;
+            self.drain(on_event);
+            if self.clock.now() >= self.limit {
+                self.runner.controller_mut().stop(self.clock.now());
+                self.runner.tick(&mut self.fresh);
+                self.drain(on_event);
+                self.end()?;
+                return Ok(Progress::Ended);
+            }
+            self.devices.advance(&mut self.runner, &self.clock)?;
         }
-        (p, _) => (
-            "no_grasp".to_string(),
-            format!("trial ended in phase {p}"),
-            None,
-        ),
-    };
-    Ok(TrialReport {
-        trace,
-        summary,
-        verdict,
-        reason,
-        judgement,
-        grasp,
-        sim_time,
-        trial_ms: wall.elapsed().as_secs_f64() * 1e3,
-    })
+    }
+
+    /// Stops the trial now (the console's `stop` at the end of a session).
+    pub fn stop(&mut self, on_event: &mut impl FnMut(&TraceEvent)) -> anyhow::Result<()> {
+        if !self.ended {
+            self.runner.controller_mut().stop(self.clock.now());
+            self.runner.tick(&mut self.fresh);
+            self.drain(on_event);
+        }
+        Ok(())
+    }
+
+    fn end(&mut self) -> anyhow::Result<()> {
+        self.ended = true;
+        self.sim_time = Some(self.clock.now().saturating_duration_since(Instant::ZERO));
+        self.devices.finish(&mut self.runner, &self.clock)
+    }
+
+    /// The report of the trial (run it to the end first; a trial cut short
+    /// is reported in the phase it reached).
+    pub fn finish(self) -> anyhow::Result<TrialReport> {
+        let (summary, grasp, verdict, reason, judgement) = self.outcome()?;
+        let sim_time = self
+            .sim_time
+            .unwrap_or_else(|| self.clock.now().saturating_duration_since(Instant::ZERO));
+        Ok(TrialReport {
+            trace: self.trace,
+            summary,
+            verdict,
+            reason,
+            judgement,
+            grasp,
+            sim_time,
+            trial_ms: self.wall.elapsed().as_secs_f64() * 1e3,
+        })
+    }
+
+    /// The verdict and its reason as the trial stands (the judge's, when a
+    /// grasp was executed).
+    pub fn verdict(&self) -> anyhow::Result<(String, String)> {
+        let (_, _, v, r, _) = self.outcome()?;
+        Ok((v, r))
+    }
+
+    #[allow(clippy::type_complexity)]
+    fn outcome(
+        &self,
+    ) -> anyhow::Result<(Summary, Option<GraspPlan>, String, String, Option<Judgement>)> {
+        let c = self.runner.controller();
+        let summary = c.summary();
+        let grasp = summary.grasp.and_then(|g| c.backend().grasp(g).cloned());
+        let (verdict, reason, judgement) = match (summary.phase, &grasp) {
+            (Phase::Done, Some(plan)) => {
+                let j = judge(&self.scene, plan).context("judging the executed grasp")?;
+                (j.verdict.name().to_string(), j.reason.clone(), Some(j))
+            }
+            (Phase::Failed(r), _) => {
+                let v = match r {
+                    gazegrasp_core::controller::FailReason::NoGrasp => "no_grasp",
+                    other => other.as_str(),
+                };
+                (v.to_string(), format!("controller failed: {r}"), None)
+            }
+            (p, _) => (
+                "no_grasp".to_string(),
+                format!("trial ended in phase {p}"),
+                None,
+            ),
+        };
+        Ok((summary, grasp, verdict, reason, judgement))
+    }
+}
+
+/// Tag of the simulated rig's section of a trial checkpoint.
+const SECTION_RIG: u32 = 0x5249_4753;
+
+/// What a trial checkpoint says about itself before anything is restored.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CheckpointInfo {
+    /// The scene's name.
+    pub scene: String,
+    /// The trial seed.
+    pub seed: u64,
+}
+
+impl CheckpointInfo {
+    /// Reads the header of a checkpoint written by [`Trial::checkpoint`]
+    /// (checking its checksum).
+    pub fn read(bytes: &[u8]) -> Result<CheckpointInfo, SnapshotError> {
+        let mut r = Reader::open(bytes)?;
+        if r.take::<u32>()? != SECTION_RIG {
+            return Err(SnapshotError::Malformed);
+        }
+        let scene: &str = r.take()?;
+        let seed: u64 = r.take()?;
+        Ok(CheckpointInfo {
+            scene: scene.to_string(),
+            seed,
+        })
+    }
+}
+
+impl Trial<'_, '_, SimDevices> {
+    /// A checkpoint of the whole trial: the controller (phase, V, T, the
+    /// chosen grasp, the PRNG streams), the backend (Γ, Λ, Ω, the held
+    /// grasps) and the simulated rig (clock, arm pose, camera counters), in
+    /// the framed, checksummed format of [`gazegrasp_core::snapshot`]. Taken
+    /// where [`Trial::advance`] stops (no device busy); resuming it with
+    /// [`Trial::resume`] on a trial of the same scene and seed continues
+    /// with the same trace as the uninterrupted run.
+    pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        if !self.runner.devices_idle() {
+            return Err(anyhow!(
+                "a device is busy: checkpoints are taken between steps"
+            ));
+        }
+        let c = self.runner.controller();
+        let mut buf = vec![0u8; c.snapshot_bound() + 256 + self.scene.name.len()];
+        let mut w = Writer::new(&mut buf).map_err(|e| anyhow!("checkpoint: {e}"))?;
+        let pose = self.runner.arm().camera_pose();
+        let (rendered, delivered) = self.runner.camera().counters();
+        let rig = (
+            SECTION_RIG,
+            self.scene.name.as_str(),
+            c.seed(),
+            self.half,
+            self.ended,
+            self.clock.now(),
+            pose,
+            rendered,
+            delivered,
+        );
+        w.put(&rig)
+            .and_then(|()| c.save_into(&mut w))
+            .map_err(|e| anyhow!("checkpoint: {e}"))?;
+        let n = w.finish().map_err(|e| anyhow!("checkpoint: {e}"))?;
+        buf.truncate(n);
+        Ok(buf)
+    }
+
+    /// Resumes from a checkpoint of [`Trial::checkpoint`]. It must be of
+    /// this trial's scene and seed. A corrupted, truncated or foreign
+    /// checkpoint is refused with the reason, and the trial starts fresh
+    /// from its beginning (the same seed).
+    pub fn resume(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let res = self.try_resume(bytes);
+        if res.is_err() {
+            self.restart();
+        }
+        res
+    }
+
+    fn try_resume(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let mut r = Reader::open(bytes)?;
+        type Rig<'a> = (u32, &'a str, u64, bool, bool, Instant, Pose, u64, u32);
+        let (tag, scene, seed, half, ended, now, pose, rendered, delivered): Rig<'_> = r.take()?;
+        if tag != SECTION_RIG {
+            return Err(SnapshotError::Malformed);
+        }
+        if scene != self.scene.name || seed != self.runner.controller().seed() {
+            return Err(SnapshotError::Mismatch);
+        }
+        if !pose_is_finite(&pose) {
+            return Err(SnapshotError::Malformed);
+        }
+        self.runner.controller_mut().restore_from(&mut r)?;
+        r.finish()?;
+        self.clock.set(now);
+        self.runner.arm_mut().place(pose);
+        self.runner.camera_mut().restore_counters(rendered, delivered);
+        self.runner.forget_devices();
+        self.half = half;
+        self.ended = ended;
+        self.sim_time = None;
+        self.fresh.clear();
+        self.trace.clear();
+        Ok(())
+    }
+
+    /// Back to the start of the trial with its seed: the controller and the
+    /// backend reset, the rig at the head view at time zero.
+    fn restart(&mut self) {
+        let seed = self.runner.controller().seed();
+        self.clock.set(Instant::ZERO);
+        let head = *ViewSet::standard().head();
+        self.runner.arm_mut().place(head);
+        self.runner.camera_mut().restore_counters(0, 0);
+        self.runner.forget_devices();
+        self.runner.controller_mut().reset(Instant::ZERO, seed);
+        self.half = false;
+        self.ended = false;
+        self.sim_time = None;
+        self.fresh.clear();
+        self.trace.clear();
+    }
 }
 
 /// The judge's verdict on `plan` against the object of `scene` nearest to the

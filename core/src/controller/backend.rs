@@ -215,6 +215,12 @@ pub trait Backend {
     /// Forgets Γ, Λ and every grasp (a new trial).
     fn reset(&mut self);
 
+    /// An upper bound of the bytes [`Backend::save`] writes with this
+    /// backend's capacities (0 when it cannot be checkpointed).
+    fn snapshot_bound(&self) -> usize {
+        0
+    }
+
     /// Writes Γ, Λ, Ω and every held grasp into a checkpoint (see
     /// [`crate::snapshot`]). The default refuses: a backend that cannot be
     /// checkpointed says so.

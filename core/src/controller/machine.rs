@@ -284,6 +284,21 @@ impl<B: Backend> Controller<B> {
         self.backend.save(w)
     }
 
+    /// An upper bound of the bytes [`Controller::save`] writes: a buffer of
+    /// this size always holds the snapshot, whatever the state.
+    pub fn snapshot_bound(&self) -> usize {
+        use core::mem::size_of;
+        // postcard never needs more than twice the in-memory size of plain
+        // data (varints of u32/u64 take at most 5/10 bytes), plus tags.
+        let own = size_of::<Config>()
+            + size_of::<u64>()
+            + 3 * size_of::<Prng>()
+            + size_of::<State>()
+            + size_of::<Instant>()
+            + TRACE_QUEUE * size_of::<TraceEvent>();
+        crate::snapshot::HEADER_LEN + 2 * own + 64 + self.backend.snapshot_bound()
+    }
+
     /// A complete snapshot of the controller in `buf`; returns its length.
     pub fn save(&self, buf: &mut [u8]) -> Result<usize, SnapshotError> {
         let mut w = Writer::new(buf)?;

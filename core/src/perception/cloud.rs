@@ -217,6 +217,11 @@ impl<'a> ObjectCloud<'a> {
         self.points.len()
     }
 
+    /// Slots of the hash table.
+    pub fn table_len(&self) -> usize {
+        self.table.len()
+    }
+
     /// True when no new voxel can be opened.
     pub fn is_full(&self) -> bool {
         self.len >= self.points.len()

@@ -2,6 +2,7 @@
 pub mod bench;
 pub mod bench_grasp;
 pub mod bench_nbv;
+pub mod console;
 pub mod bench_perception;
 pub mod cloud;
 pub mod demo;
