@@ -7,6 +7,12 @@ use std::fs;
 use std::path::Path;
 
 use gazegrasp_core::camera::Intrinsics;
+use gazegrasp_core::controller::{Event, FailReason, GraspId, Phase, TraceEvent, ViewRule};
+use gazegrasp_core::grasp::demo::{Demonstration, encode};
+use gazegrasp_core::hand::HandModel;
+use gazegrasp_core::octree::key::Key;
+use gazegrasp_core::octree::{Node, Octree, OctreeConfig, write_bt};
+use gazegrasp_core::surface::SurfacePoint;
 use gazegrasp_hal::carmine::calib::{self, Calibration};
 use gazegrasp_hal::carmine::encode::{encode_shifts, write_frame_packets};
 use gazegrasp_hal::carmine::format::DepthFormat;
@@ -190,4 +196,128 @@ fn main() {
     let mut nan = fb(1.0, 0.0);
     nan[DLR_HEADER + 4 * 7..DLR_HEADER + 4 * 8].copy_from_slice(&f32::NAN.to_be_bytes());
     put("dlr_feedback", "nan", &nan);
+
+    // Trace events as the controller writes them.
+    for (i, (phase, event)) in [
+        (Phase::Explore, Event::Started { seed: 42 }),
+        (
+            Phase::ContactNbv,
+            Event::ViewChosen {
+                view: 7,
+                rule: ViewRule::Contact,
+                utility: 0.25,
+            },
+        ),
+        (
+            Phase::Safety,
+            Event::GraspFound {
+                grasp: GraspId(3),
+                score: -1.5,
+                contacts: 12,
+            },
+        ),
+        (
+            Phase::Failed(FailReason::NoViewsLeft),
+            Event::Failed {
+                reason: FailReason::NoViewsLeft,
+            },
+        ),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let ev = TraceEvent {
+            seq: i as u32,
+            t_us: 1_000_000 * i as u64,
+            phase,
+            views: i as u8,
+            trajectories: 1,
+            event,
+        };
+        let mut buf = [0u8; TraceEvent::MAX_ENCODED];
+        let b = ev.encode(&mut buf).expect("fits");
+        put("trace_event", &format!("event{i}"), b);
+    }
+
+    // .bt files: an empty map, one voxel, and a small block of both classes.
+    let bt = |cells: &[(u16, u16, u16, bool)]| {
+        let mut t = Octree::new(vec![Node::EMPTY; 4096], OctreeConfig::new(0.05)).expect("tree");
+        for &(x, y, z, occ) in cells {
+            for _ in 0..4 {
+                t.integrate(Key::new(x, y, z), occ).expect("room");
+            }
+        }
+        let mut out = Vec::new();
+        write_bt(&t, |b: &[u8]| {
+            out.extend_from_slice(b);
+            Ok::<(), ()>(())
+        })
+        .expect("vec");
+        out
+    };
+    put("octree_bt", "empty.bt", &bt(&[]));
+    put("octree_bt", "voxel.bt", &bt(&[(32768, 32768, 32768, true)]));
+    let block: Vec<(u16, u16, u16, bool)> = (0..4u16)
+        .flat_map(|x| (0..4u16).map(move |y| (32760 + x, 32760 + y, 32768, (x + y) % 3 == 0)))
+        .collect();
+    put("octree_bt", "block.bt", &bt(&block));
+
+    // Demonstrations: the committed pinch demo cut to the points nearest the
+    // hand's boxes (enough for a model to be learned), raw and as a payload
+    // for the target's framing mode.
+    let pinch = std::fs::read("../sim/demos/pinch.ggd").expect("sim/demos/pinch.ggd");
+    let d = Demonstration::parse(&pinch).expect("the committed demo parses");
+    let boxes = HandModel::dlr_hit_ii().collision_boxes(&d.header.world_from_hand, &d.header.grasp);
+    let mut pts: Vec<(f32, SurfacePoint)> = d
+        .points()
+        .map(|p| {
+            let dist = boxes
+                .iter()
+                .map(|b| b.signed_distance(&p.p))
+                .fold(f32::INFINITY, f32::min);
+            (dist, p)
+        })
+        .collect();
+    pts.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let near: Vec<SurfacePoint> = pts.iter().take(40).map(|x| x.1).collect();
+    let mut out = vec![0u8; 8192];
+    let n = encode(&d.header, &near, &mut out).expect("room");
+    let mut raw = vec![0u8];
+    raw.extend_from_slice(&out[..n]);
+    put("grasp_demo", "pinch40_raw", &raw);
+    let mut framed = vec![1u8];
+    framed.extend_from_slice(&out[10..n - 4]);
+    put("grasp_demo", "pinch40_payload", &framed);
+    let n = encode(&d.header, &near[..3], &mut out).expect("room");
+    let mut few = vec![1u8];
+    few.extend_from_slice(&out[10..n - 4]);
+    put("grasp_demo", "pinch3_payload", &few);
+
+    // Meshes: the sample scene's, and the unit tests' vectors.
+    let wedge = std::fs::read("../sim/scenes/meshes/wedge.obj").expect("wedge.obj");
+    let pyramid = std::fs::read("../sim/scenes/meshes/pyramid.stl").expect("pyramid.stl");
+    put("mesh_obj", "wedge.obj", &wedge);
+    put(
+        "mesh_obj",
+        "quad.obj",
+        b"# a unit square as one quad, then a triangle\nv 0 0 0\nv 1 0 0\nv 1 1 0\nv 0 1 0 1.0\nvt 0 0\nf 1/1 2//1 3/1/1 4\nf -4 -3 -2\n",
+    );
+    put("mesh_stl", "pyramid.stl", &pyramid);
+    put(
+        "mesh_stl",
+        "ascii.stl",
+        b"solid t\nfacet normal 0 0 1\nouter loop\nvertex 0 0 0\nvertex 1 0 0\nvertex 0 1 0\nendloop\nendfacet\nendsolid t\n",
+    );
+
+    // Scenes: the sample scene, and one with its own mesh after a NUL.
+    let sample = std::fs::read("../sim/scenes/sample.toml").expect("sample.toml");
+    put("scene_file", "sample.toml", &sample);
+    let mut own = b"name = \"own\"\n[table]\nheight = 0.7\n[[object]]\nmesh = \"m.obj\"\nscale = 0.001\nrotation_deg = [90, 0, 15]\n[[object]]\nbuiltin = \"mug1\"\nposition = [0.2, 0.0]\n".to_vec();
+    own.push(0);
+    own.extend_from_slice(&wedge);
+    put("scene_file", "own_mesh", &own);
+    let mut stl = b"[[object]]\nmesh = \"m.stl\"\nrest_on_table = false\nposition = [0, 0, 0.1]\nmass = 0.2\n".to_vec();
+    stl.push(0);
+    stl.extend_from_slice(&pyramid);
+    put("scene_file", "own_stl", &stl);
 }

@@ -54,7 +54,8 @@ impl Default for LearnConfig {
 pub enum LearnError {
     /// No link has enough demonstration points near it.
     NoContacts,
-    /// The demonstration's pose or configuration is not finite.
+    /// The demonstration's pose or approach is not finite, or its rotation
+    /// is not a unit quaternion.
     NonFinite,
 }
 
@@ -62,7 +63,7 @@ impl core::fmt::Display for LearnError {
     fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
         f.write_str(match self {
             LearnError::NoContacts => "demonstration has no link in contact",
-            LearnError::NonFinite => "demonstration pose or configuration not finite",
+            LearnError::NonFinite => "demonstration pose not finite or not a rotation",
         })
     }
 }
@@ -72,17 +73,34 @@ impl core::error::Error for LearnError {}
 /// The local frame of a surface point as a pose (z on the normal, x on d1).
 /// Re-orthonormalises `d1` against `n`; falls back to any perpendicular.
 pub fn point_frame(p: &SurfacePoint) -> Pose {
-    let z = p.n.try_normalize(1e-9).unwrap_or(Vec3::z());
-    let mut x = p.d1 - z * z.dot(&p.d1);
-    x = x
-        .try_normalize(1e-6)
-        .unwrap_or_else(|| crate::surface::any_perpendicular(&z));
+    let z = unit_or(&p.n, Vec3::z());
+    // A non-finite or huge `d1` (or one along `n`) falls back too.
+    let x = p.d1 - z * z.dot(&p.d1);
+    let x = if x.amax() > 1e-6 * p.d1.amax().max(1.0) {
+        unit_or(&x, crate::surface::any_perpendicular(&z))
+    } else {
+        crate::surface::any_perpendicular(&z)
+    };
     let y = z.cross(&x);
     let m = Mat3::from_columns(&[x, y, z]);
     Pose::from_parts(
         p.p.into(),
         Rot3::from_rotation_matrix(&nalgebra::Rotation3::from_matrix_unchecked(m)),
     )
+}
+
+/// `v` scaled to unit length (scaled by its largest component first, so huge
+/// finite vectors normalise too), or `fallback` when `v` is zero or not
+/// finite.
+fn unit_or(v: &Vec3, fallback: Vec3) -> Vec3 {
+    let m = v.amax();
+    if !(m > 0.0 && m.is_finite()) {
+        return fallback;
+    }
+    (v / m)
+        .try_normalize(1e-9)
+        .filter(is_finite3)
+        .unwrap_or(fallback)
 }
 
 /// One kernel of a contact model.
@@ -205,7 +223,12 @@ impl<const K: usize, const C: usize> GraspModel<K, C> {
     /// Learns the models from a demonstration.
     pub fn learn(demo: &Demonstration<'_>, cfg: &LearnConfig) -> Result<Self, LearnError> {
         let h = &demo.header;
-        if !crate::math::pose_is_finite(&h.world_from_hand) || !is_finite3(&h.approach) {
+        // A file can hold any quaternion: only a unit one is a rotation.
+        let q_norm = h.world_from_hand.rotation.coords.norm();
+        if !crate::math::pose_is_finite(&h.world_from_hand)
+            || !is_finite3(&h.approach)
+            || !((q_norm - 1.0).abs() <= 1e-3)
+        {
             return Err(LearnError::NonFinite);
         }
         Self::learn_from_points(
@@ -299,7 +322,7 @@ impl<const K: usize, const C: usize> GraspModel<K, C> {
             config,
             grasp_config: grasp,
             pre_grasp: pre,
-            approach: approach.try_normalize(1e-9).unwrap_or(Vec3::x()),
+            approach: unit_or(approach, Vec3::x()),
             demo_pose: *world_from_hand,
             grasp_center,
         })

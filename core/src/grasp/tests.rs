@@ -193,3 +193,64 @@ fn diagnose_demo_pose() {
         );
     }
 }
+
+/// Re-encodes the pinch demo with its header and points changed by `edit`.
+fn edited_pinch(edit: impl Fn(&mut DemoHeader, &mut Vec<SurfacePoint>)) -> Vec<u8> {
+    let d = Demonstration::parse(PINCH).unwrap();
+    let mut h = d.header.clone();
+    let mut pts: Vec<SurfacePoint> = d.points().collect();
+    edit(&mut h, &mut pts);
+    let mut out = vec![0u8; PINCH.len() + 1024];
+    let n = demo::encode(&h, &pts, &mut out).unwrap();
+    out.truncate(n);
+    out
+}
+
+fn model_is_finite(m: &GraspModel) -> bool {
+    let unit = |p: &Pose| (p.rotation.coords.norm() - 1.0).abs() < 1e-3;
+    m.contacts
+        .iter()
+        .flat_map(|c| c.kernels.iter())
+        .all(|k| crate::math::pose_is_finite(&k.point_from_link) && unit(&k.point_from_link))
+        && crate::math::is_finite3(&m.approach)
+        && (m.approach.norm() - 1.0).abs() < 1e-4
+}
+
+#[test]
+fn bad_principal_directions_do_not_poison_the_model() {
+    // Found by fuzzing: a cloud point with a NaN or huge `d1` (which `learn`
+    // did not check) gave contact kernels with NaN poses.
+    for d1 in [
+        Vec3::new(f32::NAN, 0.0, 0.0),
+        Vec3::new(0.0, -1.7e38, -2.9e38),
+        Vec3::new(f32::INFINITY, 1.0, 0.0),
+    ] {
+        let bytes = edited_pinch(|_, pts| pts.iter_mut().for_each(|p| p.d1 = d1));
+        let d = Demonstration::parse(&bytes).unwrap();
+        let m: GraspModel = GraspModel::learn(&d, &LearnConfig::default()).unwrap();
+        assert!(model_is_finite(&m), "d1 = {d1:?}");
+        // The frame falls back to a perpendicular of the normal.
+        let f = point_frame(&d.points().next().unwrap());
+        assert!(crate::math::pose_is_finite(&f), "d1 = {d1:?}");
+    }
+}
+
+#[test]
+fn huge_approach_normalises_and_bad_rotation_is_refused() {
+    // Found by fuzzing: an approach of finite but huge components overflowed
+    // its norm and came out as a zero vector.
+    let bytes = edited_pinch(|h, _| h.approach = Vec3::new(0.0, 3e38, 0.0));
+    let d = Demonstration::parse(&bytes).unwrap();
+    let m: GraspModel = GraspModel::learn(&d, &LearnConfig::default()).unwrap();
+    assert!((m.approach - Vec3::y()).norm() < 1e-6, "{:?}", m.approach);
+    // A quaternion that is not unit is not a rotation.
+    let bytes = edited_pinch(|h, _| {
+        let q = h.world_from_hand.rotation.into_inner() * 0.7;
+        h.world_from_hand.rotation = Rot3::new_unchecked(q);
+    });
+    let d = Demonstration::parse(&bytes).unwrap();
+    assert_eq!(
+        GraspModel::<96, 24>::learn(&d, &LearnConfig::default()).unwrap_err(),
+        LearnError::NonFinite
+    );
+}

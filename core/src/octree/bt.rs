@@ -452,9 +452,17 @@ pub fn read_bt<S: AsRef<[Node]> + AsMut<[Node]>>(
     tree: &mut Octree<S>,
     bytes: &[u8],
 ) -> Result<BtHeader, BtError> {
-    let h = read_bt_header(bytes)?;
-    tree.reset(h.resolution)
-        .map_err(|_| BtError::BadResolution)?;
+    let h = match read_bt_header(bytes) {
+        Ok(h) => h,
+        Err(e) => {
+            tree.clear();
+            return Err(e);
+        }
+    };
+    if tree.reset(h.resolution).is_err() {
+        tree.clear();
+        return Err(BtError::BadResolution);
+    }
     if h.size == 0 {
         return Ok(h);
     }
@@ -538,5 +546,33 @@ fn read_node(
 impl From<OctreeError> for BtError {
     fn from(_: OctreeError) -> Self {
         BtError::OutOfNodes
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::super::key::Key;
+    use super::super::tree::OctreeConfig;
+    use super::*;
+
+    #[test]
+    fn a_failed_read_leaves_the_tree_empty() {
+        // Found by fuzzing: header errors (and a resolution the grid refuses)
+        // returned before the tree was cleared, leaving the old map in place
+        // although the docs promise an empty tree on error.
+        let mut pool = [Node::EMPTY; 256];
+        let mut t = Octree::new(&mut pool[..], OctreeConfig::new(0.05)).unwrap();
+        let res_too_small = "# Octomap OcTree binary file\nid OcTree\nsize 1\nres 1e-300\ndata\n";
+        for bad in [
+            &b"not a bt file\n"[..],
+            b"# Octomap OcTree binary file\nid ColorOcTree\nres 0.1\ndata\n",
+            b"# Octomap OcTree binary file\nid OcTree\nsize 1\nres 0.1\ndata\n",
+            res_too_small.as_bytes(),
+        ] {
+            t.integrate(Key::new(32768, 32768, 32768), true).unwrap();
+            assert!(!t.is_empty());
+            assert!(read_bt(&mut t, bad).is_err());
+            assert!(t.is_empty(), "{:?}", core::str::from_utf8(bad));
+        }
     }
 }
