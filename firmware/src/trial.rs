@@ -442,7 +442,13 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
             clock: clock.clone(),
         };
         let (camera, hand) = devices.build(&rig)?;
-        let runner = Runner::new(controller, camera, arm, hand, clock.clone());
+        let mut runner = Runner::new(controller, camera, arm, hand, clock.clone());
+        // The controller's `Started`: reported by the first `advance`, not
+        // taken for a step.
+        let mut fresh = Vec::new();
+        while let Some(e) = runner.controller_mut().poll_event() {
+            fresh.push(e);
+        }
         Ok(Trial {
             runner,
             devices,
@@ -450,7 +456,7 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
             clock,
             limit: Instant::ZERO.saturating_add(setup.max_sim_time),
             trace: Vec::new(),
-            fresh: Vec::new(),
+            fresh,
             half: false,
             ended: false,
             sim_time: None,
@@ -512,6 +518,7 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
         if self.ended {
             return Ok(Progress::Ended);
         }
+        self.drain(on_event);
         loop {
             if !self.half {
                 if self.runner.finished() {
@@ -704,7 +711,7 @@ impl Trial<'_, '_, SimDevices> {
         }
         self.runner.controller_mut().restore_from(&mut r)?;
         r.finish()?;
-        self.clock.set(now);
+        self.clock.rewind(now);
         self.runner.arm_mut().place(pose);
         self.runner.camera_mut().restore_counters(rendered, delivered);
         self.runner.forget_devices();
@@ -720,7 +727,7 @@ impl Trial<'_, '_, SimDevices> {
     /// backend reset, the rig at the head view at time zero.
     fn restart(&mut self) {
         let seed = self.runner.controller().seed();
-        self.clock.set(Instant::ZERO);
+        self.clock.rewind(Instant::ZERO);
         let head = *ViewSet::standard().head();
         self.runner.arm_mut().place(head);
         self.runner.camera_mut().restore_counters(0, 0);
@@ -730,6 +737,9 @@ impl Trial<'_, '_, SimDevices> {
         self.ended = false;
         self.sim_time = None;
         self.fresh.clear();
+        while let Some(e) = self.runner.controller_mut().poll_event() {
+            self.fresh.push(e);
+        }
         self.trace.clear();
     }
 }

@@ -52,6 +52,12 @@ impl SimClock {
     pub fn set(&self, t: Instant) {
         self.0.fetch_max(t.as_micros(), Ordering::SeqCst);
     }
+
+    /// Puts the clock at `t`, backward too: only for resuming a whole
+    /// simulated rig from a checkpoint, when every device is idle.
+    pub fn rewind(&self, t: Instant) {
+        self.0.store(t.as_micros(), Ordering::SeqCst);
+    }
 }
 
 impl hal_time::ErrorType for SimClock {
