@@ -850,7 +850,8 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         let cloud = self.cloud.capacity();
         // Raw blocks (nodes, table) at their size; postcard values at most
         // twice theirs (see `Controller::snapshot_bound`).
-        256 + 8 * nodes + 28
+        256 + 8 * nodes
+            + 28
             + 4 * self.cloud.table_len()
             + 2 * cloud * size_of::<CloudPoint>()
             + 2 * self.surface.len() * size_of::<SurfacePoint>()

@@ -220,9 +220,7 @@ impl<'a> Reader<'a> {
         let end = HEADER_LEN
             .checked_add(len)
             .ok_or(SnapshotError::Truncated)?;
-        let payload = bytes
-            .get(HEADER_LEN..end)
-            .ok_or(SnapshotError::Truncated)?;
+        let payload = bytes.get(HEADER_LEN..end).ok_or(SnapshotError::Truncated)?;
         if bytes.len() > end {
             return Err(SnapshotError::TrailingBytes);
         }

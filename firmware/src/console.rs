@@ -18,11 +18,9 @@ use gazegrasp_core::clock::Instant;
 use gazegrasp_core::console::{
     self as proto, Action, ConsoleCommand, Line, LineAssembler, parse, write_error,
 };
-use gazegrasp_core::controller::TraceEvent;
+use gazegrasp_core::controller::{Config, TraceEvent};
 
-use crate::trial::{
-    CheckpointInfo, HostStorage, Model, Progress, SimDevices, Trial, TrialSetup,
-};
+use crate::trial::{CheckpointInfo, HostStorage, Model, Progress, SimDevices, Trial, TrialSetup};
 
 /// Longest accepted line, bytes.
 pub const LINE_CAPACITY: usize = 256;
@@ -31,8 +29,9 @@ pub const LINE_CAPACITY: usize = 256;
 enum End {
     /// The input ended.
     Quit,
-    /// `reset SEED`: rebuild the trial with this seed.
-    Reset(u64),
+    /// `reset SEED`: rebuild the trial with this seed, keeping the
+    /// configuration the console has set.
+    Reset(u64, Config),
     /// `load FILE` of another seed: rebuild with it, then resume.
     Load {
         file: String,
@@ -52,7 +51,9 @@ fn read_byte(input: &mut impl Read) -> io::Result<Option<u8>> {
             Err(e)
                 if matches!(
                     e.kind(),
-                    io::ErrorKind::TimedOut | io::ErrorKind::Interrupted | io::ErrorKind::WouldBlock
+                    io::ErrorKind::TimedOut
+                        | io::ErrorKind::Interrupted
+                        | io::ErrorKind::WouldBlock
                 ) => {}
             Err(e) => return Err(e),
         }
@@ -88,8 +89,9 @@ pub fn session(
         output.flush()?;
         match serve(&mut trial, input, output, &mut lines, &mut trace_on)? {
             End::Quit => return Ok(()),
-            End::Reset(seed) => {
+            End::Reset(seed, config) => {
                 setup.seed = seed;
+                setup.controller = config;
                 drop(trial);
                 writeln!(output, "ok reset seed={seed}")?;
             }
@@ -163,7 +165,8 @@ fn serve(
         let now = Instant::from_micros(trial.clock().now().as_micros());
         match cmd {
             ConsoleCommand::Reset(seed) => {
-                return Ok(End::Reset(seed.unwrap_or(trial.controller().seed())));
+                let c = trial.controller();
+                return Ok(End::Reset(seed.unwrap_or(c.seed()), *c.config()));
             }
             ConsoleCommand::Stop => {
                 trial.stop(&mut |e| events.push(*e))?;

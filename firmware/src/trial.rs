@@ -19,12 +19,12 @@ use gazegrasp_core::grasp::{
 };
 use gazegrasp_core::hand::{LinkId, Waypoint};
 use gazegrasp_core::math::Vec3;
+use gazegrasp_core::math::{Pose, pose_is_finite};
 use gazegrasp_core::nbv::grid::{Cell, ZEntry};
 use gazegrasp_core::octree::{Node, ProjectiveIntegrator};
 use gazegrasp_core::perception::{CloudPoint, IndexEntry, Label, SpatialIndex};
 use gazegrasp_core::rng::Prng;
 use gazegrasp_core::snapshot::{Reader, SnapshotError, Writer};
-use gazegrasp_core::math::{Pose, pose_is_finite};
 use gazegrasp_core::surface::SurfacePoint;
 use gazegrasp_core::views::ViewSet;
 use gazegrasp_hal::camera::DepthCamera;
@@ -511,10 +511,7 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
     /// Runs the loop until the controller has handled the next input (and
     /// emitted its trace events) or the trial ends. `on_event` sees every
     /// trace event as it happens.
-    pub fn advance(
-        &mut self,
-        on_event: &mut impl FnMut(&TraceEvent),
-    ) -> anyhow::Result<Progress> {
+    pub fn advance(&mut self, on_event: &mut impl FnMut(&TraceEvent)) -> anyhow::Result<Progress> {
         if self.ended {
             return Ok(Progress::Ended);
         }
@@ -591,7 +588,13 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
     #[allow(clippy::type_complexity)]
     fn outcome(
         &self,
-    ) -> anyhow::Result<(Summary, Option<GraspPlan>, String, String, Option<Judgement>)> {
+    ) -> anyhow::Result<(
+        Summary,
+        Option<GraspPlan>,
+        String,
+        String,
+        Option<Judgement>,
+    )> {
         let c = self.runner.controller();
         let summary = c.summary();
         let grasp = summary.grasp.and_then(|g| c.backend().grasp(g).cloned());
@@ -713,7 +716,9 @@ impl Trial<'_, '_, SimDevices> {
         r.finish()?;
         self.clock.rewind(now);
         self.runner.arm_mut().place(pose);
-        self.runner.camera_mut().restore_counters(rendered, delivered);
+        self.runner
+            .camera_mut()
+            .restore_counters(rendered, delivered);
         self.runner.forget_devices();
         self.half = half;
         self.ended = ended;

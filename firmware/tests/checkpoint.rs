@@ -81,7 +81,7 @@ fn damaged_checkpoints_are_refused_and_the_trial_starts_fresh() {
     let mut more = Vec::new();
     t.advance(&mut |e| more.push(*e)).unwrap();
     let cp = t.checkpoint().unwrap();
-    assert!(t.controller().state().visited.len() >= 1);
+    assert!(!t.controller().state().visited.is_empty());
 
     let fresh_start = |t: &mut Trial<'_, '_, SimDevices>| {
         assert_eq!(t.controller().phase(), Phase::Explore);
@@ -129,5 +129,5 @@ fn damaged_checkpoints_are_refused_and_the_trial_starts_fresh() {
 
     // And the good one still resumes.
     t.resume(&cp).unwrap();
-    assert!(t.controller().state().visited.len() >= 1);
+    assert!(!t.controller().state().visited.is_empty());
 }

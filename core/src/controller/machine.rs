@@ -336,7 +336,11 @@ impl<B: Backend> Controller<B> {
             let e: TraceEvent = r.take()?;
             trace.push_back(e).map_err(|_| SnapshotError::Mismatch)?;
         }
-        if state.order.iter().any(|&v| v as usize >= self.backend.view_count()) {
+        if state
+            .order
+            .iter()
+            .any(|&v| v as usize >= self.backend.view_count())
+        {
             return Err(SnapshotError::Mismatch);
         }
         if r.take::<u32>()? != SECTION_BACKEND {

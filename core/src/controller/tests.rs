@@ -10,6 +10,7 @@ use crate::clock::Instant;
 use crate::depth::{DepthFrame, DepthImage};
 use crate::math::Pose;
 use crate::rng::Prng;
+use crate::snapshot::SnapshotError;
 use core::time::Duration;
 
 /// A scripted backend: grasps appear after given numbers of views, utilities
@@ -687,4 +688,201 @@ fn invalid_config_is_rejected() {
         ..Config::default()
     };
     assert_eq!(Config::validate(&bad), Err(ConfigError::ViewLimits));
+}
+
+impl Fake {
+    fn save_state(&self, w: &mut crate::snapshot::Writer<'_>) -> Result<(), SnapshotError> {
+        w.put(&(self.views_seen as u32, self.safety_seen as u32))?;
+        w.put_len(self.grasps.len())?;
+        for &(id, at, live) in &self.grasps {
+            w.put(&(id, at as u32, live))?;
+        }
+        w.put_len(self.released.len())?;
+        for &id in &self.released {
+            w.put(&id)?;
+        }
+        Ok(())
+    }
+
+    fn restore_state(&mut self, r: &mut crate::snapshot::Reader<'_>) -> Result<(), SnapshotError> {
+        let (v, s): (u32, u32) = r.take()?;
+        self.views_seen = v as usize;
+        self.safety_seen = s as usize;
+        self.grasps.clear();
+        for _ in 0..r.take_len(64)? {
+            let (id, at, live): (u16, u32, bool) = r.take()?;
+            self.grasps.push((id, at as usize, live));
+        }
+        self.released.clear();
+        for _ in 0..r.take_len(64)? {
+            self.released.push(r.take()?);
+        }
+        Ok(())
+    }
+}
+
+/// A [`Fake`] that can be checkpointed.
+struct SavingFake(Fake);
+
+impl Backend for SavingFake {
+    fn view_count(&self) -> usize {
+        self.0.view_count()
+    }
+    fn view_pose(&self, v: ViewId) -> Option<Pose> {
+        self.0.view_pose(v)
+    }
+    fn integrate(
+        &mut self,
+        v: ViewId,
+        frame: &DepthFrame<'_>,
+        rng: &mut Prng,
+    ) -> Result<crate::controller::FrameReport, BackendError> {
+        self.0.integrate(v, frame, rng)
+    }
+    fn find_grasp(&mut self, rng: &mut Prng) -> Result<Option<GraspReport>, BackendError> {
+        self.0.find_grasp(rng)
+    }
+    fn release_grasp(&mut self, id: GraspId) {
+        self.0.release_grasp(id)
+    }
+    fn utilities(
+        &mut self,
+        which: Utility,
+        candidates: ViewMask,
+        visited: ViewMask,
+        out: &mut [f32; MAX_VIEWS],
+    ) -> Result<(), BackendError> {
+        self.0.utilities(which, candidates, visited, out)
+    }
+    fn p_collision(&mut self, id: GraspId) -> Result<f32, BackendError> {
+        self.0.p_collision(id)
+    }
+    fn map_stats(&self) -> MapStats {
+        self.0.map_stats()
+    }
+    fn reset(&mut self) {
+        self.0.reset()
+    }
+    fn snapshot_bound(&self) -> usize {
+        1024
+    }
+    fn save(&self, w: &mut crate::snapshot::Writer<'_>) -> Result<(), SnapshotError> {
+        self.0.save_state(w)
+    }
+    fn restore(&mut self, r: &mut crate::snapshot::Reader<'_>) -> Result<(), SnapshotError> {
+        self.0.restore_state(r)
+    }
+}
+
+/// One command of the scripted devices (no faults); `false` once the trial
+/// is over.
+fn step_once<B: Backend>(
+    c: &mut Controller<B>,
+    now: &mut Instant,
+    trace: &mut Vec<TraceEvent>,
+) -> bool {
+    while let Some(e) = c.poll_event() {
+        trace.push(e);
+    }
+    if c.phase().is_terminal() && c.poll_timeout().is_none() {
+        let _ = c.poll_command(*now);
+        while let Some(e) = c.poll_event() {
+            trace.push(e);
+        }
+        return false;
+    }
+    *now = now.saturating_add(Duration::from_millis(100));
+    match c.poll_command(*now) {
+        Some(Command::MoveCamera { view, .. }) => {
+            c.handle_camera_arrived(*now, view, Ok(())).unwrap()
+        }
+        Some(Command::Capture { view }) => c.handle_frame(*now, view, &frame()).unwrap(),
+        Some(Command::Execute { .. }) => c.handle_execution_done(*now, Ok(())).unwrap(),
+        Some(Command::Stop) => {}
+        None => {
+            if let Some(t) = c.poll_timeout() {
+                *now = t;
+                c.handle_timeout(*now);
+            }
+        }
+    }
+    true
+}
+
+fn saving_fake() -> SavingFake {
+    let mut f = Fake::new(12);
+    // One rejection on the way: the first grasp stays unsafe for longer.
+    f.p_initial[0] = 0.99;
+    f.p_initial[1] = 0.99;
+    SavingFake(f)
+}
+
+fn saving(config: Config) -> Controller<SavingFake> {
+    Controller::new(saving_fake(), config, 42).unwrap()
+}
+
+#[test]
+fn a_snapshot_at_any_step_resumes_the_same_trace() {
+    let config = Config::default();
+    let mut whole = Vec::new();
+    let mut a = saving(config);
+    let mut now = Instant::ZERO;
+    let mut steps = 0;
+    while step_once(&mut a, &mut now, &mut whole) {
+        steps += 1;
+    }
+    assert!(a.phase().is_terminal());
+    assert!(
+        events(&whole)
+            .iter()
+            .any(|e| matches!(e, Event::Rejected { .. }))
+    );
+    let mut buf = std::vec![0u8; a.snapshot_bound()];
+    for cut in 0..=steps {
+        let mut b = saving(config);
+        let mut now = Instant::ZERO;
+        let mut trace = Vec::new();
+        for _ in 0..cut {
+            step_once(&mut b, &mut now, &mut trace);
+        }
+        let n = b.save(&mut buf).unwrap();
+        // A controller of another seed and state takes the snapshot over.
+        let mut c = Controller::new(saving_fake(), Config::default(), 7).unwrap();
+        c.restore(&buf[..n]).unwrap();
+        assert_eq!(c.state(), b.state());
+        assert_eq!(c.seed(), 42);
+        while step_once(&mut c, &mut now, &mut trace) {}
+        assert_eq!(trace, whole, "resumed after {cut} steps");
+    }
+}
+
+#[test]
+fn a_bad_snapshot_leaves_a_fresh_controller() {
+    let mut b = saving(Config::default());
+    let mut now = Instant::ZERO;
+    let mut trace = Vec::new();
+    for _ in 0..6 {
+        step_once(&mut b, &mut now, &mut trace);
+    }
+    let mut buf = std::vec![0u8; b.snapshot_bound()];
+    let n = b.save(&mut buf).unwrap();
+    let mut c = saving(Config::default());
+    for _ in 0..3 {
+        step_once(&mut c, &mut now, &mut trace);
+    }
+    let mut bad = buf[..n].to_vec();
+    bad[n - 1] ^= 1;
+    assert_eq!(c.restore(&bad), Err(SnapshotError::Checksum));
+    assert_eq!(c.phase(), Phase::Explore);
+    assert!(c.state().visited.is_empty());
+    assert!(matches!(
+        c.poll_event().map(|e| e.event),
+        Some(Event::Started { seed: 42 })
+    ));
+    assert_eq!(c.restore(&buf[..n - 1]), Err(SnapshotError::Truncated));
+    // The scripted Fake cannot be checkpointed: a typed refusal.
+    let plain = ctrl(Fake::new(4), Config::default());
+    assert_eq!(plain.save(&mut buf), Err(SnapshotError::Unsupported));
+    // Too small a buffer: a typed error, not a panic.
+    assert_eq!(b.save(&mut buf[..40]), Err(SnapshotError::BufferTooSmall));
 }

@@ -810,7 +810,9 @@ impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
         w.put(&self.grid.resolution())?;
         w.put(&self.params)?;
         let a = &self.al;
-        for v in [a.bump, a.free8, a.free4, a.free1, a.inner, a.full, a.compact] {
+        for v in [
+            a.bump, a.free8, a.free4, a.free1, a.inner, a.full, a.compact,
+        ] {
             w.put_u32(v)?;
         }
         for n in nodes {

@@ -2,9 +2,9 @@
 pub mod bench;
 pub mod bench_grasp;
 pub mod bench_nbv;
-pub mod console;
 pub mod bench_perception;
 pub mod cloud;
+pub mod console;
 pub mod demo;
 pub mod grasp;
 #[cfg(feature = "hw")]
