@@ -28,6 +28,7 @@ use gazegrasp_core::views::ViewSet;
 use gazegrasp_sim::arm::{ArmConfig, SimArm, SimClock};
 use gazegrasp_sim::camera::CarmineConfig;
 use gazegrasp_sim::camera_device::SimDepthCamera;
+use gazegrasp_sim::faults::{FaultPlan, FaultyArm, FaultyCamera, FaultyHand, Injected};
 use gazegrasp_sim::hand_device::SimHand;
 use gazegrasp_sim::judge::{Judge, JudgeConfig, JudgeWorld, Judgement};
 use gazegrasp_sim::scene::{PoseJitter, Scene};
@@ -191,6 +192,22 @@ pub struct TrialSetup {
     pub capacities: Capacities,
     /// Give up after this much simulated time.
     pub max_sim_time: Duration,
+    /// The camera's image size.
+    pub camera: CameraMode,
+    /// The grasp planner's configuration.
+    pub planner: PlannerConfig,
+    /// Device faults to inject (`None`: the devices behave).
+    pub faults: Option<FaultPlan>,
+}
+
+/// The simulated Carmine's image size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CameraMode {
+    /// 640×480, the paper's.
+    #[default]
+    Vga,
+    /// 320×240, the Carmine's decimated mode (four times fewer pixels).
+    Qvga,
 }
 
 impl TrialSetup {
@@ -205,6 +222,9 @@ impl TrialSetup {
             noise: true,
             capacities: Capacities::default(),
             max_sim_time: Duration::from_secs(900),
+            camera: CameraMode::Vga,
+            planner: PlannerConfig::default(),
+            faults: None,
         }
     }
 }
@@ -229,6 +249,35 @@ pub struct TrialReport {
     pub sim_time: Duration,
     /// Wall-clock time of the whole trial, ms.
     pub trial_ms: f64,
+    /// Every fault the devices injected (camera, then arm, then hand).
+    pub injected: Vec<Injected>,
+    /// Runner ticks until the trial ended.
+    pub ticks: u64,
+}
+
+/// The runner of a simulated trial, as [`TrialObserver::after_tick`] sees it.
+pub type SimRunner<'a> = Runner<
+    ActiveVision<'a>,
+    FaultyCamera<SimDepthCamera, SimClock>,
+    FaultyArm<SimArm>,
+    FaultyHand<SimHand>,
+    SimClock,
+>;
+
+/// Watches (and may steer) a trial from outside: the hooks of
+/// [`run_trial_observed`].
+pub trait TrialObserver {
+    /// Every trace event, as it happens.
+    fn on_event(&mut self, _event: &TraceEvent) {}
+    /// After every runner tick (before the clock advances): the runner with
+    /// its controller and devices, e.g. to type console commands.
+    fn after_tick(&mut self, _runner: &mut SimRunner<'_>) {}
+}
+
+impl<F: FnMut(&TraceEvent)> TrialObserver for F {
+    fn on_event(&mut self, event: &TraceEvent) {
+        self(event)
+    }
 }
 
 /// Simulated time per runner tick.
@@ -244,6 +293,15 @@ pub fn run_trial(
     models: &[Model],
     mut on_event: impl FnMut(&TraceEvent),
 ) -> anyhow::Result<TrialReport> {
+    run_trial_observed(setup, models, &mut on_event)
+}
+
+/// [`run_trial`] with an observer that also sees the runner after every tick.
+pub fn run_trial_observed(
+    setup: &TrialSetup,
+    models: &[Model],
+    observer: &mut impl TrialObserver,
+) -> anyhow::Result<TrialReport> {
     let wall = WallInstant::now();
     let mut scene = setup.scene.clone();
     if let Some(j) = setup.jitter {
@@ -251,14 +309,18 @@ pub fn run_trial(
     }
     let scene = Arc::new(scene);
     let views = ViewSet::standard();
+    let cam_base = match setup.camera {
+        CameraMode::Vga => CarmineConfig::vga(),
+        CameraMode::Qvga => CarmineConfig::qvga(),
+    };
     let cam_cfg = if setup.noise {
-        CarmineConfig::vga()
+        cam_base
     } else {
-        CarmineConfig::vga().noise_free()
+        cam_base.noise_free()
     };
     let pixels = cam_cfg.intrinsics.pixel_count();
     let mut storage = HostStorage::new(&setup.capacities, pixels);
-    let planner = Planner::new(PlannerConfig::default());
+    let planner = Planner::new(setup.planner);
     let backend = ActiveVision::new(setup.active, views.clone(), models, planner, storage.lend())
         .map_err(|e| anyhow!("backend: {e}"))?;
     let controller = Controller::new(backend, setup.controller, setup.seed)
@@ -275,7 +337,11 @@ pub fn run_trial(
         clock.clone(),
     )
     .map_err(|e| anyhow!("camera: {e}"))?;
-    let mut runner = Runner::new(controller, camera, arm, SimHand::new(), clock.clone());
+    let plan = setup.faults.clone().unwrap_or_default();
+    let camera = FaultyCamera::new(camera, &plan, clock.clone());
+    let arm = FaultyArm::new(arm, &plan);
+    let hand = FaultyHand::new(SimHand::new(), &plan);
+    let mut runner: SimRunner<'_> = Runner::new(controller, camera, arm, hand, clock.clone());
 
     let mut trace = Vec::new();
     let mut fresh = Vec::new();
@@ -283,16 +349,18 @@ pub fn run_trial(
     while !runner.finished() {
         runner.tick(&mut fresh);
         for e in fresh.drain(..) {
-            on_event(&e);
+            observer.on_event(&e);
             trace.push(e);
         }
+        observer.after_tick(&mut runner);
         if clock.now() >= limit {
             runner.controller_mut().stop(clock.now());
             runner.tick(&mut fresh);
             for e in fresh.drain(..) {
-                on_event(&e);
+                observer.on_event(&e);
                 trace.push(e);
             }
+            observer.after_tick(&mut runner);
             break;
         }
         clock.advance(TICK);
@@ -318,7 +386,13 @@ pub fn run_trial(
             None,
         ),
     };
+    let mut injected = runner.camera_mut().injected().to_vec();
+    injected.extend_from_slice(runner.arm_mut().injected());
+    injected.extend_from_slice(runner.hand_mut().injected());
+    let ticks = runner.stats().ticks;
     Ok(TrialReport {
+        injected,
+        ticks,
         trace,
         summary,
         verdict,

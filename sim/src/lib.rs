@@ -10,7 +10,8 @@
 //! objects), [`scene`] (table + posed meshes, labels, ray casts, pose
 //! randomisation), [`mesh_io`] and [`scene_file`] (OBJ/STL and TOML scene
 //! files), [`camera`] (the Carmine model), [`camera_device`] and [`arm`] (hal
-//! devices on a virtual clock), [`capture`] (one frame of a view of Ξ).
+//! devices on a virtual clock), [`faults`] (fault-injecting device wrappers),
+//! [`capture`] (one frame of a view of Ξ).
 //!
 //! The built-in objects (sizes of the resting pose; see [`objects`]):
 //!
@@ -39,6 +40,7 @@ pub mod camera;
 pub mod camera_device;
 pub mod capture;
 pub mod demo;
+pub mod faults;
 pub mod grasp_features;
 pub mod grasp_lp;
 pub mod grasp_plan;
