@@ -15,6 +15,7 @@ use std::time::Duration;
 use gazegrasp_core::console::{self, Action, ConsoleCommand};
 use gazegrasp_core::controller::{Backend, Command, Event, FailReason, Phase, TraceEvent};
 use gazegrasp_core::grasp::{GraspType, PlannerConfig};
+use gazegrasp_core::rng::Prng;
 use gazegrasp_firmware::runner::Executable;
 use gazegrasp_firmware::trial::{
     CameraMode, Capacities, Model, SimRunner, TrialObserver, TrialReport, TrialSetup, learn_models,
@@ -25,7 +26,7 @@ use gazegrasp_hal::camera::ErrorKind as CamKind;
 use gazegrasp_sim::faults::{ArmFault, CameraFault, FaultPlan, FaultSpec, HandFault};
 use gazegrasp_sim::scene::builtin_scene;
 use proptest::prelude::*;
-use proptest::test_runner::{Config as PropConfig, TestRunner};
+use proptest::test_runner::{Config as PropConfig, RngAlgorithm, TestRng, TestRunner};
 
 /// The small configuration every trial here uses.
 fn small_setup(scene: &str, seed: u64) -> TrialSetup {
@@ -48,6 +49,7 @@ fn small_setup(scene: &str, seed: u64) -> TrialSetup {
         query_per_link: 512,
         block: 1 << 20,
         grasps: 16,
+        ..Capacities::default()
     };
     s.planner = PlannerConfig {
         query_samples: 512,
@@ -150,16 +152,20 @@ impl TrialObserver for Watch {
                 }
             };
             let Some(pos) = self.approved.iter().position(|(g, _)| *g == grasp.0) else {
-                self.violations
-                    .push(format!("trajectory of grasp {} was never approved", grasp.0));
+                self.violations.push(format!(
+                    "trajectory of grasp {} was never approved",
+                    grasp.0
+                ));
                 continue;
             };
             let (_, p_decided) = self.approved.remove(pos);
             let tau = runner.arm_mut().trajectories()[i].clone();
             let backend = runner.controller_mut().backend_mut();
             if backend.trajectory(grasp) != Some(tau) {
-                self.violations
-                    .push(format!("arm got a trajectory other than grasp {}'s", grasp.0));
+                self.violations.push(format!(
+                    "arm got a trajectory other than grasp {}'s",
+                    grasp.0
+                ));
             }
             match backend.p_collision(grasp) {
                 Ok(p) if p < self.alpha && p == p_decided => {}
@@ -184,16 +190,24 @@ impl TrialObserver for Watch {
                     if matches!(cmd, ConsoleCommand::Reset(_)) {
                         self.resets += 1;
                     }
-                    if matches!(cmd, ConsoleCommand::Stop) && !runner.controller().phase().is_terminal()
+                    if matches!(cmd, ConsoleCommand::Stop)
+                        && !runner.controller().phase().is_terminal()
                     {
                         self.stops += 1;
                     }
                     let c = runner.controller_mut();
                     match console::apply(c, now, cmd, &mut reply) {
-                        // Stepping, tracing and files are the firmware's;
-                        // the runner keeps ticking either way.
-                        Ok(Action::Done | Action::Step(_) | Action::Run | Action::Trace(_))
-                        | Ok(Action::Save(_) | Action::Load(_)) => {}
+                        Ok(Action::Done | Action::Trace(_)) => {}
+                        // Stepping and files are the firmware's to answer
+                        // (the runner keeps ticking either way); the core
+                        // writes nothing for them.
+                        Ok(Action::Step(_) | Action::Run | Action::Save(_) | Action::Load(_)) => {
+                            if !reply.is_empty() {
+                                self.violations
+                                    .push(format!("core replied to {line:?}: {reply:?}"));
+                            }
+                            continue;
+                        }
                         Err(e) => self.violations.push(format!("console reply failed: {e}")),
                     }
                 }
@@ -297,13 +311,21 @@ fn spec<F: Clone + std::fmt::Debug + 'static>(
         .prop_map(|(rates, script)| FaultSpec { rates, script })
 }
 
+/// A device's spec, or (one time in three) none, so that a good share of
+/// the trials get far enough to execute and the α check has work to do.
+fn maybe<F: Clone + std::fmt::Debug + 'static>(
+    spec: impl Strategy<Value = FaultSpec<F>> + 'static,
+) -> impl Strategy<Value = FaultSpec<F>> {
+    prop_oneof![1 => Just(FaultSpec::default()), 2 => spec]
+}
+
 fn fault_plan() -> impl Strategy<Value = FaultPlan> {
     (
         any::<u64>(),
-        spec(camera_fault(), 12, 0.15),
-        spec(arm_fault(), 12, 0.12),
+        maybe(spec(camera_fault(), 12, 0.15)),
+        maybe(spec(arm_fault(), 12, 0.12)),
         // Hand set-points come one per tick during execution (~100-400).
-        spec(hand_fault(), 300, 0.01),
+        maybe(spec(hand_fault(), 300, 0.01)),
     )
         .prop_map(|(seed, camera, arm, hand)| FaultPlan {
             seed,
@@ -360,16 +382,35 @@ fn cases(default: u32) -> u32 {
         .unwrap_or(default)
 }
 
+/// proptest's generator, seeded from a [`Prng`] stream of `FAULTS_SEED`
+/// (default 0): the same cases on every run unless the seed is changed.
+fn seeded_rng() -> TestRng {
+    let seed: u64 = std::env::var("FAULTS_SEED")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(0);
+    let mut prng = Prng::derive(seed, &[0xfa17]);
+    let mut bytes = [0u8; 32];
+    for chunk in bytes.chunks_mut(8) {
+        chunk.copy_from_slice(&prng.next_u64().to_le_bytes());
+    }
+    eprintln!("FAULTS_SEED={seed}");
+    TestRng::from_seed(RngAlgorithm::ChaCha, &bytes)
+}
+
 #[test]
 fn random_faults_and_console_never_break_a_trial() {
     let models = models();
-    let mut runner = TestRunner::new(PropConfig {
-        cases: cases(16),
-        // Shrinking reruns whole trials: a few steps say enough.
-        max_shrink_iters: 16,
-        failure_persistence: None,
-        ..PropConfig::default()
-    });
+    let mut runner = TestRunner::new_with_rng(
+        PropConfig {
+            cases: cases(16),
+            // Shrinking reruns whole trials: a few steps say enough.
+            max_shrink_iters: 16,
+            failure_persistence: None,
+            ..PropConfig::default()
+        },
+        seeded_rng(),
+    );
     let strategy = (any::<u64>(), fault_plan(), console_script());
     let outcomes = std::cell::RefCell::new(std::collections::BTreeMap::<String, u32>::new());
     let result = runner.run(&strategy, |(seed, plan, console)| {
@@ -379,13 +420,23 @@ fn random_faults_and_console_never_break_a_trial() {
         let report = run_trial_observed(&setup, &models, &mut watch)
             .map_err(|e| TestCaseError::fail(format!("trial error: {e:#}")))?;
         check_trial(&setup, &report, &watch).map_err(TestCaseError::fail)?;
-        *outcomes
-            .borrow_mut()
-            .entry(format!("{}", report.summary.phase))
-            .or_default() += 1;
+        let mut o = outcomes.borrow_mut();
+        *o.entry(format!("{}", report.summary.phase)).or_default() += 1;
+        *o.entry("~trials".into()).or_default() += 1;
+        *o.entry("~decisions".into()).or_default() += watch.decisions as u32;
+        *o.entry("~executions".into()).or_default() += watch.executions as u32;
+        *o.entry("~console lines".into()).or_default() += watch.replies as u32;
+        for i in &report.injected {
+            let kind = format!("{i:?}");
+            // `Camera { op: 3, fault: Late(..) }` → `Camera Late`.
+            let dev = kind.split(' ').next().unwrap_or("?");
+            let fault = kind.split("fault: ").nth(1).unwrap_or("?");
+            let fault = fault.split(['(', ' ', '}']).next().unwrap_or("?");
+            *o.entry(format!("{dev} {fault}")).or_default() += 1;
+        }
         Ok(())
     });
-    eprintln!("outcomes: {:?}", outcomes.borrow());
+    eprintln!("outcomes: {:#?}", outcomes.borrow());
     if let Err(e) = result {
         panic!("{e}");
     }
@@ -410,4 +461,90 @@ fn an_inert_fault_plan_changes_nothing() {
         "small trial: {} in {:.0} ms wall, {:?} simulated, {} ticks",
         report.summary.phase, report.trial_ms, report.sim_time, report.ticks
     );
+}
+
+/// Runs the small trial with `caps` and checks the capacity properties: the
+/// backend either refuses the storage up front with a typed error, or the
+/// trial ends in `Failed(capacity)`, another `Failed`, or `Done` — with every
+/// executed trajectory checked against α as in the fault runs.
+fn capacity_trial(name: &str, caps: Capacities, models: &[Model]) -> Result<Phase, String> {
+    let mut setup = small_setup("coke", 7);
+    setup.capacities = caps;
+    let mut watch = Watch::new(setup.controller.alpha, Vec::new());
+    match run_trial_observed(&setup, models, &mut watch) {
+        Ok(report) => {
+            check_trial(&setup, &report, &watch).map_err(|e| format!("{name}: {e}"))?;
+            eprintln!(
+                "{name}: {} ({} decisions, {} executions, {:?} simulated)",
+                report.summary.phase, watch.decisions, watch.executions, report.sim_time
+            );
+            Ok(report.summary.phase)
+        }
+        Err(e) => Err(format!("{name}: setup refused: {e:#}")),
+    }
+}
+
+#[test]
+fn capacity_exhaustion_fails_cleanly_or_stays_safe() {
+    let models = models();
+    let base = small_setup("coke", 7).capacities;
+    // The evaluation block of Λc cannot hold the swept region: nothing can
+    // be judged safe, so the trial fails for capacity.
+    let p = capacity_trial("block=16", Capacities { block: 16, ..base }, &models).unwrap();
+    assert_eq!(p, Phase::Failed(FailReason::Capacity));
+    // The map: 64 nodes fill during the first frame.
+    let p = capacity_trial("nodes=64", Capacities { nodes: 64, ..base }, &models).unwrap();
+    // Degraded: the map keeps what fitted (unknown space stays unknown, so
+    // p_collision stays high) and the trial ends without an unsafe reach.
+    assert!(p.is_terminal(), "{p}");
+    // The object cloud: 50 points hold a sliver of the can; the trial may
+    // go on with what it has, but must end and stay safe.
+    let p = capacity_trial("cloud=50", Capacities { cloud: 50, ..base }, &models).unwrap();
+    assert!(p.is_terminal());
+    // No room for a single candidate or query kernel: no grasp can be
+    // planned, so the trial ends without one.
+    for (name, caps) in [
+        (
+            "candidates=0",
+            Capacities {
+                candidates: 0,
+                stage1: 0,
+                ..base
+            },
+        ),
+        (
+            "query_per_link=0",
+            Capacities {
+                query_per_link: 0,
+                ..base
+            },
+        ),
+        ("grasps=0", Capacities { grasps: 0, ..base }),
+    ] {
+        let p = capacity_trial(name, caps, &models).unwrap();
+        assert!(matches!(p, Phase::Failed(_)), "{name}: {p}");
+    }
+    // One candidate, one grasp slot, a tiny evaluation block and z-buffer:
+    // degraded, but every property holds.
+    for (name, caps) in [
+        (
+            "candidates=1",
+            Capacities {
+                candidates: 1,
+                stage1: 1,
+                grasps: 1,
+                ..base
+            },
+        ),
+        (
+            "virtual_pixels=1",
+            Capacities {
+                virtual_pixels: 1,
+                ..base
+            },
+        ),
+    ] {
+        let p = capacity_trial(name, caps, &models).unwrap();
+        assert!(p.is_terminal(), "{name}: {p}");
+    }
 }

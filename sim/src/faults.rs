@@ -859,7 +859,12 @@ mod tests {
         // Non-finite back-projection with intrinsics that still validate.
         let m = capture(&mut cam, &clock, &mut buf, 5).unwrap().unwrap();
         assert!(m.intrinsics.validate().is_ok());
-        assert!(!m.intrinsics.unproject(0.0, 0.0, 1.0).iter().all(|c| c.is_finite()));
+        assert!(
+            !m.intrinsics
+                .unproject(0.0, 0.0, 1.0)
+                .iter()
+                .all(|c| c.is_finite())
+        );
         let m = capture(&mut cam, &clock, &mut buf, 5).unwrap().unwrap();
         assert!(m.intrinsics.cx.is_nan() && m.intrinsics.validate().is_err());
         let m = capture(&mut cam, &clock, &mut buf, 5).unwrap().unwrap();
@@ -912,7 +917,9 @@ mod tests {
         };
         let inner = SimArm::new(ArmConfig::default(), clock.clone(), start);
         let mut arm = FaultyArm::new(inner, &plan);
-        let kind = |r: Result<(), FaultError<_, _>>| r.map_err(|e: FaultError<_, _>| e.kind());
+        let kind = |r: Result<(), FaultError<_, hal_arm::ErrorKind>>| {
+            r.map_err(|e| hal_arm::Error::kind(&e))
+        };
         assert_eq!(
             kind(arm.start_move(&target)),
             Err(hal_arm::ErrorKind::Fault)
@@ -945,7 +952,9 @@ mod tests {
         arm.start_move(&target).unwrap();
         clock.advance(Duration::from_secs(5));
         assert_eq!(arm.poll_arrived().ok(), Some(true));
-        assert!(!gazegrasp_core::math::pose_is_finite(&arm.camera_pose().unwrap()));
+        assert!(!gazegrasp_core::math::pose_is_finite(
+            &arm.camera_pose().unwrap()
+        ));
         arm.start_move(&start).unwrap();
         clock.advance(Duration::from_secs(5));
         let wild = arm.camera_pose().unwrap();

@@ -397,8 +397,8 @@ impl<B: Backend> Controller<B> {
                 self.fail(FailReason::Capacity);
                 return Ok(());
             }
-            Err(_) => {
-                self.fail(FailReason::Backend);
+            Err(e) => {
+                self.fail_backend(e);
                 return Ok(());
             }
         };
@@ -599,6 +599,15 @@ impl<B: Backend> Controller<B> {
         self.emit(Event::Failed { reason });
     }
 
+    /// Fails on a backend error: `Failed(capacity)` when a store ran out,
+    /// `Failed(backend)` otherwise.
+    fn fail_backend(&mut self, e: BackendError) {
+        self.fail(match e {
+            BackendError::Capacity => FailReason::Capacity,
+            _ => FailReason::Backend,
+        });
+    }
+
     fn arm_failed(&mut self, view: ViewId) {
         let retry = self.state.retries < self.config.device_retries;
         self.emit(Event::Fault {
@@ -693,8 +702,8 @@ impl<B: Backend> Controller<B> {
                     match self.argmax(which.0, cands) {
                         Ok(Some((v, u))) => Some((v, which.1, u)),
                         Ok(None) => None,
-                        Err(_) => {
-                            self.fail(FailReason::Backend);
+                        Err(e) => {
+                            self.fail_backend(e);
                             return;
                         }
                     }
@@ -820,8 +829,8 @@ impl<B: Backend> Controller<B> {
             let p = match self.backend.p_collision(g) {
                 Ok(p) if p.is_finite() => p,
                 Ok(_) => 1.0,
-                Err(_) => {
-                    self.fail(FailReason::Backend);
+                Err(e) => {
+                    self.fail_backend(e);
                     return;
                 }
             };
@@ -894,8 +903,8 @@ impl<B: Backend> Controller<B> {
                         &mut u,
                     ) {
                         Ok(()) => Some((v, ViewRule::Random, u[v as usize])),
-                        Err(_) => {
-                            self.fail(FailReason::Backend);
+                        Err(e) => {
+                            self.fail_backend(e);
                             return;
                         }
                     }
@@ -905,8 +914,8 @@ impl<B: Backend> Controller<B> {
             _ => match self.argmax(Utility::SafetyGain(g), cands) {
                 Ok(Some((v, u))) => Some((v, ViewRule::Safety, u)),
                 Ok(None) => None,
-                Err(_) => {
-                    self.fail(FailReason::Backend);
+                Err(e) => {
+                    self.fail_backend(e);
                     return;
                 }
             },
@@ -941,8 +950,8 @@ impl<B: Backend> Controller<B> {
         let p = match self.backend.p_collision(g) {
             Ok(p) if p.is_finite() => p,
             Ok(_) => 1.0,
-            Err(_) => {
-                self.fail(FailReason::Backend);
+            Err(e) => {
+                self.fail_backend(e);
                 return;
             }
         };

@@ -33,6 +33,10 @@ struct Fake {
     released: Vec<u16>,
     bad_frames: usize,
     utility_calls: Vec<Utility>,
+    /// Every `utilities` call fails with this.
+    utility_error: Option<BackendError>,
+    /// Every `p_collision` call fails with this.
+    p_error: Option<BackendError>,
 }
 
 impl Fake {
@@ -58,6 +62,8 @@ impl Fake {
             released: Vec::new(),
             bad_frames: 0,
             utility_calls: Vec::new(),
+            utility_error: None,
+            p_error: None,
         }
     }
 
@@ -120,6 +126,9 @@ impl Backend for Fake {
         out: &mut [f32; MAX_VIEWS],
     ) -> Result<(), BackendError> {
         self.utility_calls.push(which);
+        if let Some(e) = self.utility_error {
+            return Err(e);
+        }
         for v in candidates.iter() {
             out[v as usize] = match which {
                 Utility::Contact(_) => self.u1[v as usize],
@@ -143,6 +152,9 @@ impl Backend for Fake {
     fn p_collision(&mut self, id: GraspId) -> Result<f32, BackendError> {
         if (id.0 as usize) >= self.grasps.len() {
             return Err(BackendError::UnknownGrasp);
+        }
+        if let Some(e) = self.p_error {
+            return Err(e);
         }
         Ok(self.p_of(id.0))
     }
@@ -687,4 +699,38 @@ fn invalid_config_is_rejected() {
         ..Config::default()
     };
     assert_eq!(Config::validate(&bad), Err(ConfigError::ViewLimits));
+}
+
+#[test]
+fn backend_capacity_errors_fail_with_capacity_others_with_backend() {
+    // (utilities fail, p_collision fails) → the failure reason.
+    let cases = [
+        (Some(BackendError::Capacity), None, FailReason::Capacity),
+        (Some(BackendError::Internal), None, FailReason::Backend),
+        (None, Some(BackendError::Capacity), FailReason::Capacity),
+        (None, Some(BackendError::Internal), FailReason::Backend),
+    ];
+    for (utility_error, p_error, reason) in cases {
+        let mut fake = Fake::new(34);
+        fake.utility_error = utility_error;
+        fake.p_error = p_error;
+        let mut c = ctrl(fake, Config::default());
+        let trace = drive(&mut c, &mut Faults::default());
+        assert_eq!(
+            c.phase(),
+            Phase::Failed(reason),
+            "{utility_error:?} {p_error:?}"
+        );
+        assert_eq!(
+            events(&trace).last(),
+            Some(&Event::Failed { reason }),
+            "{utility_error:?} {p_error:?}"
+        );
+        // A p_collision that cannot be computed is never a go.
+        assert!(
+            !events(&trace)
+                .iter()
+                .any(|e| matches!(e, Event::Decision { execute: true, .. }))
+        );
+    }
 }
