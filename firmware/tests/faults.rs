@@ -13,7 +13,7 @@
 use std::time::Duration;
 
 use gazegrasp_core::console::{self, Action, ConsoleCommand};
-use gazegrasp_core::controller::{Backend, Command, Event, FailReason, Phase, TraceEvent};
+use gazegrasp_core::controller::{Command, Event, FailReason, Phase, TraceEvent};
 use gazegrasp_core::grasp::{GraspType, PlannerConfig};
 use gazegrasp_core::rng::Prng;
 use gazegrasp_firmware::runner::Executable;
@@ -134,7 +134,7 @@ impl TrialObserver for Watch {
         }
     }
 
-    fn after_tick(&mut self, runner: &mut SimRunner<'_>) {
+    fn after_tick<B: Executable>(&mut self, runner: &mut SimRunner<B>) {
         self.tick += 1;
         // Every trajectory handed to the arm must be τ* of an approval of
         // this trial, and p(τ*|Λ) recomputed now must still be < α.
