@@ -19,8 +19,11 @@ use gazegrasp_core::console::{
     self as proto, Action, ConsoleCommand, Line, LineAssembler, parse, write_error,
 };
 use gazegrasp_core::controller::{Config, TraceEvent};
+use gazegrasp_sim::faults::FaultPlan;
 
-use crate::trial::{CheckpointInfo, HostStorage, Model, Progress, SimDevices, Trial, TrialSetup};
+use crate::trial::{
+    CheckpointInfo, HostStorage, Model, NoObserver, Progress, SimDevices, Trial, TrialSetup,
+};
 
 /// Longest accepted line, bytes.
 pub const LINE_CAPACITY: usize = 256;
@@ -78,7 +81,8 @@ pub fn session(
     ));
     let mut pending: Option<(String, Vec<u8>)> = None;
     loop {
-        let mut devices = SimDevices;
+        let observer = std::cell::RefCell::new(NoObserver);
+        let mut devices = SimDevices::new(FaultPlan::none(), &observer);
         let mut trial = Trial::new(&setup, models, &mut storage, &mut devices)?;
         if let Some(g) = greeting.take() {
             writeln!(output, "{g}")?;
@@ -104,7 +108,7 @@ pub fn session(
 }
 
 fn reply_resume(
-    trial: &mut Trial<'_, '_, SimDevices>,
+    trial: &mut Trial<'_, '_, SimDevices<'_, NoObserver>>,
     file: &str,
     bytes: &[u8],
     out: &mut impl Write,
@@ -132,7 +136,7 @@ fn print_events(out: &mut impl Write, events: &[TraceEvent]) -> io::Result<()> {
 }
 
 fn serve(
-    trial: &mut Trial<'_, '_, SimDevices>,
+    trial: &mut Trial<'_, '_, SimDevices<'_, NoObserver>>,
     input: &mut impl Read,
     out: &mut impl Write,
     lines: &mut LineAssembler<LINE_CAPACITY>,

@@ -32,6 +32,7 @@ use gazegrasp_hal::hand::Hand;
 use gazegrasp_sim::arm::{ArmConfig, SimArm, SimClock, Wrist};
 use gazegrasp_sim::camera::CarmineConfig;
 use gazegrasp_sim::camera_device::SimDepthCamera;
+use gazegrasp_sim::faults::{FaultPlan, FaultyArm, FaultyCamera, FaultyHand, Injected};
 use gazegrasp_sim::hand_device::SimHand;
 use gazegrasp_sim::judge::{Judge, JudgeConfig, JudgeWorld, Judgement};
 use gazegrasp_sim::scene::{PoseJitter, Scene};
@@ -208,6 +209,24 @@ pub struct TrialSetup {
     pub capacities: Capacities,
     /// Give up after this much simulated time.
     pub max_sim_time: Duration,
+    /// The camera's image size.
+    pub camera: CameraMode,
+    /// The grasp planner's configuration.
+    pub planner: PlannerConfig,
+    /// Device faults to inject (`None`: the devices behave). The arm's apply
+    /// to every trial; the camera's and the hand's to the simulated camera
+    /// and hand of [`run_trial`] and [`run_trial_observed`].
+    pub faults: Option<FaultPlan>,
+}
+
+/// The simulated Carmine's image size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CameraMode {
+    /// 640×480, the paper's.
+    #[default]
+    Vga,
+    /// 320×240, the Carmine's decimated mode (four times fewer pixels).
+    Qvga,
 }
 
 impl TrialSetup {
@@ -222,6 +241,9 @@ impl TrialSetup {
             noise: true,
             capacities: Capacities::default(),
             max_sim_time: Duration::from_secs(900),
+            camera: CameraMode::Vga,
+            planner: PlannerConfig::default(),
+            faults: None,
         }
     }
 }
@@ -246,6 +268,10 @@ pub struct TrialReport {
     pub sim_time: Duration,
     /// Wall-clock time of the whole trial, ms.
     pub trial_ms: f64,
+    /// Every fault the devices injected (the devices' own, then the arm's).
+    pub injected: Vec<Injected>,
+    /// Runner ticks until the trial ended.
+    pub ticks: u64,
 }
 
 /// Simulated time per runner tick.
@@ -270,8 +296,13 @@ pub struct Rig {
     pub clock: SimClock,
 }
 
+/// The arm of every trial: the simulated arm behind the fault injector of
+/// [`TrialSetup::faults`] (which passes everything through when no arm fault
+/// is planned).
+pub type TrialArm = FaultyArm<SimArm>;
+
 /// The camera and hand of a trial and how its loop advances time. The arm is
-/// always the simulated [`SimArm`] and the clock the virtual [`SimClock`];
+/// always the simulated [`TrialArm`] and the clock the virtual [`SimClock`];
 /// [`run_trial`] uses the simulated camera and hand, the firmware's `hw`
 /// module the hardware drivers.
 pub trait Devices {
@@ -287,7 +318,7 @@ pub trait Devices {
     /// does the devices' periodic work on the way).
     fn advance<B: Executable>(
         &mut self,
-        _runner: &mut Runner<B, Self::Camera, SimArm, Self::Hand, SimClock>,
+        _runner: &mut Runner<B, Self::Camera, TrialArm, Self::Hand, SimClock>,
         clock: &SimClock,
     ) -> anyhow::Result<()> {
         clock.advance(TICK);
@@ -297,22 +328,78 @@ pub trait Devices {
     /// Called once when the trial is over, before the verdict.
     fn finish<B: Executable>(
         &mut self,
-        _runner: &mut Runner<B, Self::Camera, SimArm, Self::Hand, SimClock>,
+        _runner: &mut Runner<B, Self::Camera, TrialArm, Self::Hand, SimClock>,
         _clock: &SimClock,
     ) -> anyhow::Result<()> {
         Ok(())
     }
+
+    /// The faults the camera and hand injected (after [`Devices::finish`]).
+    fn injected(&self) -> Vec<Injected> {
+        Vec::new()
+    }
 }
 
-/// The simulated camera and hand of [`run_trial`].
+/// The simulated camera of [`run_trial`], behind its fault injector.
+pub type SimCamera = FaultyCamera<SimDepthCamera, SimClock>;
+
+/// The simulated hand of [`run_trial`], behind its fault injector.
+pub type TrialHand = FaultyHand<SimHand>;
+
+/// The runner of a simulated trial, as [`TrialObserver::after_tick`] sees it.
+pub type SimRunner<B> = Runner<B, SimCamera, TrialArm, TrialHand, SimClock>;
+
+/// Watches (and may steer) a simulated trial from outside: the hooks of
+/// [`run_trial_observed`].
+pub trait TrialObserver {
+    /// Every trace event, as it happens.
+    fn on_event(&mut self, _event: &TraceEvent) {}
+    /// After every runner tick (before the clock advances) and once at the
+    /// end: the runner with its controller and devices, e.g. to type
+    /// console commands or to inspect what the arm was commanded.
+    fn after_tick<B: Executable>(&mut self, _runner: &mut SimRunner<B>) {}
+}
+
+impl<O: TrialObserver> TrialObserver for &mut O {
+    fn on_event(&mut self, event: &TraceEvent) {
+        (**self).on_event(event)
+    }
+    fn after_tick<B: Executable>(&mut self, runner: &mut SimRunner<B>) {
+        (**self).after_tick(runner)
+    }
+}
+
+/// The simulated camera and hand of [`run_trial`], with the camera and hand
+/// faults of the plan, and an observer.
+pub struct SimDevices<'o, O> {
+    plan: FaultPlan,
+    observer: &'o std::cell::RefCell<O>,
+    injected: Vec<Injected>,
+}
+
+impl<'o, O: TrialObserver> SimDevices<'o, O> {
+    /// The simulated devices with the faults of `plan` (none:
+    /// [`FaultPlan::none`]), reporting to `observer`.
+    pub fn new(plan: FaultPlan, observer: &'o std::cell::RefCell<O>) -> Self {
+        SimDevices {
+            plan,
+            observer,
+            injected: Vec::new(),
+        }
+    }
+}
+
+/// An observer that watches nothing.
 #[derive(Clone, Copy, Debug, Default)]
-pub struct SimDevices;
+pub struct NoObserver;
 
-impl Devices for SimDevices {
-    type Camera = SimDepthCamera;
-    type Hand = SimHand;
+impl TrialObserver for NoObserver {}
 
-    fn build(&mut self, rig: &Rig) -> anyhow::Result<(SimDepthCamera, SimHand)> {
+impl<O: TrialObserver> Devices for SimDevices<'_, O> {
+    type Camera = SimCamera;
+    type Hand = TrialHand;
+
+    fn build(&mut self, rig: &Rig) -> anyhow::Result<(SimCamera, TrialHand)> {
         let camera = SimDepthCamera::new(
             rig.scene.clone(),
             rig.camera,
@@ -321,7 +408,36 @@ impl Devices for SimDevices {
             rig.clock.clone(),
         )
         .map_err(|e| anyhow!("camera: {e}"))?;
-        Ok((camera, SimHand::new()))
+        Ok((
+            FaultyCamera::new(camera, &self.plan, rig.clock.clone()),
+            FaultyHand::new(SimHand::new(), &self.plan),
+        ))
+    }
+
+    fn advance<B: Executable>(
+        &mut self,
+        runner: &mut SimRunner<B>,
+        clock: &SimClock,
+    ) -> anyhow::Result<()> {
+        self.observer.borrow_mut().after_tick(runner);
+        clock.advance(TICK);
+        Ok(())
+    }
+
+    fn finish<B: Executable>(
+        &mut self,
+        runner: &mut SimRunner<B>,
+        _clock: &SimClock,
+    ) -> anyhow::Result<()> {
+        self.observer.borrow_mut().after_tick(runner);
+        self.injected = runner.camera_mut().injected().to_vec();
+        self.injected
+            .extend_from_slice(runner.hand_mut().injected());
+        Ok(())
+    }
+
+    fn injected(&self) -> Vec<Injected> {
+        self.injected.clone()
     }
 }
 
@@ -330,9 +446,34 @@ impl Devices for SimDevices {
 pub fn run_trial(
     setup: &TrialSetup,
     models: &[Model],
-    on_event: impl FnMut(&TraceEvent),
+    mut on_event: impl FnMut(&TraceEvent),
 ) -> anyhow::Result<TrialReport> {
-    run_trial_with(setup, models, &mut SimDevices, on_event)
+    /// Forwards events to a closure.
+    struct Events<F>(F);
+    impl<F: FnMut(&TraceEvent)> TrialObserver for Events<F> {
+        fn on_event(&mut self, event: &TraceEvent) {
+            (self.0)(event)
+        }
+    }
+    run_trial_observed(setup, models, &mut Events(&mut on_event))
+}
+
+/// [`run_trial`] with an observer that also sees the runner after every
+/// tick.
+pub fn run_trial_observed<O: TrialObserver>(
+    setup: &TrialSetup,
+    models: &[Model],
+    observer: &mut O,
+) -> anyhow::Result<TrialReport> {
+    let observer = std::cell::RefCell::new(observer);
+    let mut devices = SimDevices {
+        plan: setup.faults.clone().unwrap_or_default(),
+        observer: &observer,
+        injected: Vec::new(),
+    };
+    run_trial_with(setup, models, &mut devices, |e| {
+        observer.borrow_mut().on_event(e)
+    })
 }
 
 /// [`run_trial`] with the camera and hand of `devices`.
@@ -364,7 +505,7 @@ pub enum Progress {
 /// time ([`Trial::advance`]) or to the end. [`run_trial`] and the console
 /// both drive it, so a stepped trial is the same trial.
 pub struct Trial<'s, 'd, D: Devices> {
-    runner: Runner<ActiveVision<'s>, D::Camera, SimArm, D::Hand, SimClock>,
+    runner: Runner<ActiveVision<'s>, D::Camera, TrialArm, D::Hand, SimClock>,
     devices: &'d mut D,
     scene: Arc<Scene>,
     clock: SimClock,
@@ -376,21 +517,23 @@ pub struct Trial<'s, 'd, D: Devices> {
     ended: bool,
     sim_time: Option<Duration>,
     wall: WallInstant,
+    /// Faults are planned (such trials cannot be checkpointed).
+    faulty: bool,
 }
 
 impl TrialSetup {
-    /// The camera model of the trial (noise on or off).
-    pub fn camera(&self) -> CarmineConfig {
-        if self.noise {
-            CarmineConfig::vga()
-        } else {
-            CarmineConfig::vga().noise_free()
-        }
+    /// The camera model of the trial (image size, noise on or off).
+    pub fn camera_config(&self) -> CarmineConfig {
+        let base = match self.camera {
+            CameraMode::Vga => CarmineConfig::vga(),
+            CameraMode::Qvga => CarmineConfig::qvga(),
+        };
+        if self.noise { base } else { base.noise_free() }
     }
 
     /// Pixels of the trial's frames.
     pub fn pixels(&self) -> usize {
-        self.camera().intrinsics.pixel_count()
+        self.camera_config().intrinsics.pixel_count()
     }
 
     /// The scene with the trial's pose jitter applied.
@@ -415,7 +558,7 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
         let wall = WallInstant::now();
         let scene = Arc::new(setup.jittered_scene());
         let views = ViewSet::standard();
-        let cam_cfg = setup.camera();
+        let cam_cfg = setup.camera_config();
         if storage.scan.len() != cam_cfg.intrinsics.pixel_count() {
             return Err(anyhow!(
                 "trial storage sized for {} pixels, the camera has {}",
@@ -423,7 +566,7 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
                 cam_cfg.intrinsics.pixel_count()
             ));
         }
-        let planner = Planner::new(PlannerConfig::default());
+        let planner = Planner::new(setup.planner);
         let backend =
             ActiveVision::new(setup.active, views.clone(), models, planner, storage.lend())
                 .map_err(|e| anyhow!("backend: {e}"))?;
@@ -432,13 +575,17 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
 
         let clock = SimClock::new(Instant::ZERO);
         let arm = SimArm::new(ArmConfig::default(), clock.clone(), *views.head());
+        let wrist = arm.wrist();
+        let plan = setup.faults.clone().unwrap_or_default();
+        let faulty = !plan.is_inert();
+        let arm: TrialArm = FaultyArm::new(arm, &plan);
         let noise_seed = Prng::derive(setup.seed, &[STREAM_NOISE]).next_u64();
         let rig = Rig {
             scene: scene.clone(),
             views: views.clone(),
             camera: cam_cfg,
             noise_seed,
-            wrist: arm.wrist(),
+            wrist,
             clock: clock.clone(),
         };
         let (camera, hand) = devices.build(&rig)?;
@@ -461,18 +608,19 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
             ended: false,
             sim_time: None,
             wall,
+            faulty,
         })
     }
 
     /// The runner (controller and devices).
-    pub fn runner(&self) -> &Runner<ActiveVision<'s>, D::Camera, SimArm, D::Hand, SimClock> {
+    pub fn runner(&self) -> &Runner<ActiveVision<'s>, D::Camera, TrialArm, D::Hand, SimClock> {
         &self.runner
     }
 
     /// The runner, mutably (console commands).
     pub fn runner_mut(
         &mut self,
-    ) -> &mut Runner<ActiveVision<'s>, D::Camera, SimArm, D::Hand, SimClock> {
+    ) -> &mut Runner<ActiveVision<'s>, D::Camera, TrialArm, D::Hand, SimClock> {
         &mut self.runner
     }
 
@@ -561,8 +709,11 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
 
     /// The report of the trial (run it to the end first; a trial cut short
     /// is reported in the phase it reached).
-    pub fn finish(self) -> anyhow::Result<TrialReport> {
+    pub fn finish(mut self) -> anyhow::Result<TrialReport> {
         let (summary, grasp, verdict, reason, judgement) = self.outcome()?;
+        let mut injected = self.devices.injected();
+        injected.extend_from_slice(self.runner.arm_mut().injected());
+        let ticks = self.runner.stats().ticks;
         let sim_time = self
             .sim_time
             .unwrap_or_else(|| self.clock.now().saturating_duration_since(Instant::ZERO));
@@ -575,6 +726,8 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
             grasp,
             sim_time,
             trial_ms: self.wall.elapsed().as_secs_f64() * 1e3,
+            injected,
+            ticks,
         })
     }
 
@@ -649,7 +802,7 @@ impl CheckpointInfo {
     }
 }
 
-impl Trial<'_, '_, SimDevices> {
+impl<O: TrialObserver> Trial<'_, '_, SimDevices<'_, O>> {
     /// A checkpoint of the whole trial: the controller (phase, V, T, the
     /// chosen grasp, the PRNG streams), the backend (Γ, Λ, Ω, the held
     /// grasps) and the simulated rig (clock, arm pose, camera counters), in
@@ -658,6 +811,11 @@ impl Trial<'_, '_, SimDevices> {
     /// [`Trial::resume`] on a trial of the same scene and seed continues
     /// with the same trace as the uninterrupted run.
     pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
+        if self.faulty {
+            return Err(anyhow!(
+                "a trial with injected faults cannot be checkpointed"
+            ));
+        }
         if !self.runner.devices_idle() {
             return Err(anyhow!(
                 "a device is busy: checkpoints are taken between steps"
@@ -666,8 +824,8 @@ impl Trial<'_, '_, SimDevices> {
         let c = self.runner.controller();
         let mut buf = vec![0u8; c.snapshot_bound() + 256 + self.scene.name.len()];
         let mut w = Writer::new(&mut buf).map_err(|e| anyhow!("checkpoint: {e}"))?;
-        let pose = self.runner.arm().camera_pose();
-        let (rendered, delivered) = self.runner.camera().counters();
+        let pose = self.runner.arm().inner().camera_pose();
+        let (rendered, delivered) = self.runner.camera().inner().counters();
         let rig = (
             SECTION_RIG,
             self.scene.name.as_str(),
@@ -715,9 +873,10 @@ impl Trial<'_, '_, SimDevices> {
         self.runner.controller_mut().restore_from(&mut r)?;
         r.finish()?;
         self.clock.rewind(now);
-        self.runner.arm_mut().place(pose);
+        self.runner.arm_mut().inner_mut().place(pose);
         self.runner
             .camera_mut()
+            .inner_mut()
             .restore_counters(rendered, delivered);
         self.runner.forget_devices();
         self.half = half;
@@ -734,8 +893,8 @@ impl Trial<'_, '_, SimDevices> {
         let seed = self.runner.controller().seed();
         self.clock.rewind(Instant::ZERO);
         let head = *ViewSet::standard().head();
-        self.runner.arm_mut().place(head);
-        self.runner.camera_mut().restore_counters(0, 0);
+        self.runner.arm_mut().inner_mut().place(head);
+        self.runner.camera_mut().inner_mut().restore_counters(0, 0);
         self.runner.forget_devices();
         self.runner.controller_mut().reset(Instant::ZERO, seed);
         self.half = false;

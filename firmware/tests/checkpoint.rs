@@ -8,9 +8,11 @@ use gazegrasp_core::controller::{Phase, TraceEvent};
 use gazegrasp_core::grasp::GraspType;
 use gazegrasp_core::snapshot::SnapshotError;
 use gazegrasp_firmware::trial::{
-    CheckpointInfo, HostStorage, Progress, SimDevices, Trial, TrialSetup, learn_models,
+    CheckpointInfo, HostStorage, NoObserver, Progress, SimDevices, Trial, TrialSetup, learn_models,
 };
+use gazegrasp_sim::faults::FaultPlan;
 use gazegrasp_sim::scene::builtin_scene;
+use std::cell::RefCell;
 
 fn setup() -> TrialSetup {
     TrialSetup::new(builtin_scene("coke").expect("built-in scene"), 3)
@@ -22,8 +24,9 @@ fn checkpoints_hold_the_whole_state_and_resume_the_same_trace() {
     let setup = setup();
     let mut store_a = HostStorage::new(&setup.capacities, setup.pixels());
     let mut store_b = HostStorage::new(&setup.capacities, setup.pixels());
-    let mut dev_a = SimDevices;
-    let mut dev_b = SimDevices;
+    let obs = RefCell::new(NoObserver);
+    let mut dev_a = SimDevices::new(FaultPlan::none(), &obs);
+    let mut dev_b = SimDevices::new(FaultPlan::none(), &obs);
     let mut a = Trial::new(&setup, &models, &mut store_a, &mut dev_a).unwrap();
     let mut b = Trial::new(&setup, &models, &mut store_b, &mut dev_b).unwrap();
 
@@ -74,7 +77,8 @@ fn damaged_checkpoints_are_refused_and_the_trial_starts_fresh() {
     let models = learn_models(&[GraspType::Pinch]).unwrap();
     let setup = setup();
     let mut store = HostStorage::new(&setup.capacities, setup.pixels());
-    let mut dev = SimDevices;
+    let obs = RefCell::new(NoObserver);
+    let mut dev = SimDevices::new(FaultPlan::none(), &obs);
     let mut t = Trial::new(&setup, &models, &mut store, &mut dev).unwrap();
     let mut first_step = Vec::new();
     t.advance(&mut |e| first_step.push(*e)).unwrap();
@@ -83,7 +87,7 @@ fn damaged_checkpoints_are_refused_and_the_trial_starts_fresh() {
     let cp = t.checkpoint().unwrap();
     assert!(!t.controller().state().visited.is_empty());
 
-    let fresh_start = |t: &mut Trial<'_, '_, SimDevices>| {
+    let fresh_start = |t: &mut Trial<'_, '_, SimDevices<'_, NoObserver>>| {
         assert_eq!(t.controller().phase(), Phase::Explore);
         assert_eq!(t.controller().state().visited.len(), 0);
         assert_eq!(t.clock().now().as_micros(), 0);
@@ -120,7 +124,7 @@ fn damaged_checkpoints_are_refused_and_the_trial_starts_fresh() {
     // A checkpoint of another seed does not fit this trial.
     let other = TrialSetup::new(builtin_scene("coke").unwrap(), 4);
     let mut store2 = HostStorage::new(&other.capacities, other.pixels());
-    let mut dev2 = SimDevices;
+    let mut dev2 = SimDevices::new(FaultPlan::none(), &obs);
     let t2 = Trial::new(&other, &models, &mut store2, &mut dev2).unwrap();
     let cp2 = t2.checkpoint().unwrap();
     drop(t2);

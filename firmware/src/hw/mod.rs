@@ -38,12 +38,12 @@ use gazegrasp_hal::carmine::shift::ShiftToDepthParams;
 use gazegrasp_hal::dlr::udp::UdpTransport;
 use gazegrasp_hal::dlr::{DlrConfig, DlrHand, DlrStats};
 use gazegrasp_hal::hand::{Error as _, ErrorKind as HandErrorKind, Hand};
-use gazegrasp_sim::arm::{SimArm, SimClock, Wrist};
+use gazegrasp_sim::arm::{SimClock, Wrist};
 use gazegrasp_sim::camera_device::SimDepthCamera;
 use gazegrasp_sim::hand_device::SimHand;
 
 use crate::runner::{Executable, Runner};
-use crate::trial::{Devices, Model, Rig, TICK, TrialReport, TrialSetup, run_trial_with};
+use crate::trial::{Devices, Model, Rig, TICK, TrialArm, TrialReport, TrialSetup, run_trial_with};
 use camera::{RecordingCamera, ReplayStats, ViewReplayCamera};
 use capture::{Capture, CaptureMeta, CaptureRecorder};
 use lockstep::Lockstep;
@@ -122,7 +122,7 @@ fn fault_of(k: HandErrorKind) -> DeviceFault {
 /// Cycles `hand` once per driver period over `span` of `clock`; a fault
 /// the cycle raises goes to the controller (once until a cycle succeeds).
 fn cycle_hand<B: Executable, C>(
-    runner: &mut Runner<B, C, SimArm, HwHand, SimClock>,
+    runner: &mut Runner<B, C, TrialArm, HwHand, SimClock>,
     clock: &SimClock,
     period: Duration,
     span: Duration,
@@ -179,7 +179,7 @@ impl<'a> Devices for HwDevices<'a> {
 
     fn advance<B: Executable>(
         &mut self,
-        runner: &mut Runner<B, HwCamera<'a>, SimArm, HwHand, SimClock>,
+        runner: &mut Runner<B, HwCamera<'a>, TrialArm, HwHand, SimClock>,
         clock: &SimClock,
     ) -> anyhow::Result<()> {
         cycle_hand(
@@ -195,7 +195,7 @@ impl<'a> Devices for HwDevices<'a> {
 
     fn finish<B: Executable>(
         &mut self,
-        runner: &mut Runner<B, HwCamera<'a>, SimArm, HwHand, SimClock>,
+        runner: &mut Runner<B, HwCamera<'a>, TrialArm, HwHand, SimClock>,
         clock: &SimClock,
     ) -> anyhow::Result<()> {
         let start = clock.now();
@@ -298,7 +298,7 @@ impl Devices for RecordDevices {
 
     fn finish<B: Executable>(
         &mut self,
-        runner: &mut Runner<B, Self::Camera, SimArm, SimHand, SimClock>,
+        runner: &mut Runner<B, Self::Camera, TrialArm, SimHand, SimClock>,
         _clock: &SimClock,
     ) -> anyhow::Result<()> {
         let (recorder, error) = runner.camera_mut().take();
