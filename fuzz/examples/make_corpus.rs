@@ -6,12 +6,16 @@
 use std::fs;
 use std::path::Path;
 
+use gazegrasp_core::active::ActiveVision;
 use gazegrasp_core::camera::Intrinsics;
+use gazegrasp_core::clock::Instant;
+use gazegrasp_core::controller::{Command, Controller};
 use gazegrasp_core::controller::{Event, FailReason, GraspId, Phase, TraceEvent, ViewRule};
 use gazegrasp_core::grasp::demo::{Demonstration, encode};
 use gazegrasp_core::hand::HandModel;
 use gazegrasp_core::octree::key::Key;
 use gazegrasp_core::octree::{Node, Octree, OctreeConfig, write_bt};
+use gazegrasp_core::snapshot::HEADER_LEN as SNAPSHOT_HEADER;
 use gazegrasp_core::surface::SurfacePoint;
 use gazegrasp_hal::carmine::calib::{self, Calibration};
 use gazegrasp_hal::carmine::encode::{encode_shifts, write_frame_packets};
@@ -19,6 +23,11 @@ use gazegrasp_hal::carmine::format::DepthFormat;
 use gazegrasp_hal::carmine::packet::HEADER_LEN;
 use gazegrasp_hal::carmine::shift::ShiftToDepthParams;
 use gazegrasp_hal::dlr::protocol::{HEADER_LEN as DLR_HEADER, PACKET_LEN};
+use gazegrasp_sim::camera::{CarmineConfig, render};
+use gazegrasp_sim::scene::builtin_scene;
+
+#[path = "../common/snapshot_store.rs"]
+mod store;
 
 const FORMATS: [(DepthFormat, &str); 4] = [
     (DepthFormat::Uncompressed16, "u16"),
@@ -320,4 +329,66 @@ fn main() {
     stl.push(0);
     stl.extend_from_slice(&pyramid);
     put("scene_file", "own_stl", &stl);
+
+    snapshot_seeds();
+}
+
+/// Snapshot seeds, each raw (mode byte 0) and as a payload the target frames
+/// (mode byte 1): a fresh controller, then the same controller after each of
+/// its first frames of a noise-free trial on the mug, and at its grasp.
+fn snapshot_seeds() {
+    let mut c = store::controller();
+    let mut buf = vec![0u8; 1 << 20];
+    let mut save = |name: &str, c: &Controller<ActiveVision<'static>>| {
+        let n = c.save(&mut buf).expect("room for the snapshot");
+        let mut raw = vec![0u8];
+        raw.extend_from_slice(&buf[..n]);
+        put("snapshot", &format!("{name}_raw"), &raw);
+        let mut payload = vec![1u8];
+        payload.extend_from_slice(&buf[SNAPSHOT_HEADER..n]);
+        put("snapshot", &format!("{name}_payload"), &payload);
+    };
+    save("fresh", &c);
+    let scene = builtin_scene("mug1").expect("the mug is built in");
+    let cam = CarmineConfig {
+        intrinsics: store::intrinsics(),
+        ..CarmineConfig::vga().noise_free()
+    };
+    let mut now = Instant::from_millis(1);
+    let mut pose = None;
+    let mut frames = 0u64;
+    for _ in 0..200 {
+        while c.poll_event().is_some() {}
+        now = now.saturating_add(std::time::Duration::from_millis(50));
+        let Some(cmd) = c.poll_command(now) else {
+            if !c.is_idle() && c.poll_timeout().is_none() {
+                break;
+            }
+            continue;
+        };
+        match cmd {
+            Command::MoveCamera { view, pose: p } => {
+                pose = Some(p);
+                c.handle_camera_arrived(now, view, Ok(())).expect("arrival");
+            }
+            Command::Capture { view } => {
+                let p = pose.expect("a capture follows a move");
+                let f = render(&scene, &cam, &p, 1, frames, false).expect("render");
+                frames += 1;
+                let frame = f.frame().expect("frame");
+                c.handle_frame(now, view, &frame).expect("frame input");
+                if frames <= 3 {
+                    save(&format!("frame{frames}"), &c);
+                }
+            }
+            Command::Execute { .. } => {
+                save("execute", &c);
+                c.handle_execution_done(now, Ok(()))
+                    .expect("execution input");
+                save("done", &c);
+                break;
+            }
+            Command::Stop => {}
+        }
+    }
 }

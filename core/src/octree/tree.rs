@@ -210,6 +210,96 @@ impl Alloc {
     }
 }
 
+/// Checks a pool read from outside (a checkpoint) before the tree trusts it.
+///
+/// Every index reached from the root must leave room for its block inside
+/// the first `al.bump` cells, every value reached must be unknown or finite,
+/// the live-block counters must equal the blocks reached, and the free lists
+/// must be chains of blocks inside the pool whose cells, with the live ones
+/// and the root, add up to `bump` (the allocator's invariant). The work is
+/// bounded by `bump`: a walk stops as soon as it has reached more blocks than
+/// the counters (or the pool) allow, so a cycle or a shared block cannot make
+/// it, or any later traversal, run away. Blocks are not checked for overlap
+/// (that needs a bitmap the size of the pool): an overlap can make the map
+/// wrong, never an index go out of range.
+fn pool_is_consistent(n: &[Node], al: &Alloc) -> bool {
+    let bump = al.bump as usize;
+    if bump == 0 || bump > n.len() {
+        return false;
+    }
+    let value_ok = |bits: u32| bits == UNKNOWN || f32::from_bits(bits).is_finite();
+    // The first cell of a block of `size` cells at `a`, when it fits.
+    let block = |a: u32, size: usize| -> Option<usize> {
+        let a = a as usize;
+        (a >= 1 && a.checked_add(size)? <= bump).then_some(a)
+    };
+    if !value_ok(n[0].b) {
+        return false;
+    }
+    let (mut inner, mut full, mut compact) = (0u32, 0u32, 0u32);
+    // Depth-first over the slots that have children: at most 7 siblings
+    // wait on each of the 15 inner levels, plus the 8 just pushed.
+    let mut stack = [(0u32, 0u8); 7 * 15 + 8];
+    let mut len = 1;
+    while len > 0 {
+        len -= 1;
+        let (s, d) = stack[len];
+        let a = n[s as usize].a;
+        if a == NONE {
+            continue;
+        }
+        if d < TREE_DEPTH - 1 {
+            inner += 1;
+            let Some(c) = block(a, 8).filter(|_| inner <= al.inner) else {
+                return false;
+            };
+            for j in 0..8 {
+                let ch = n[c + j];
+                if !value_ok(ch.b) {
+                    return false;
+                }
+                if ch.a != NONE {
+                    let Some(slot) = stack.get_mut(len) else {
+                        return false;
+                    };
+                    *slot = ((c + j) as u32, d + 1);
+                    len += 1;
+                }
+            }
+        } else if a & COMPACT != 0 {
+            compact += 1;
+            match block(a & !COMPACT, 1).filter(|_| compact <= al.compact) {
+                Some(c) if value_ok(n[c].b) => {}
+                _ => return false,
+            }
+        } else {
+            full += 1;
+            match block(a, 4).filter(|_| full <= al.full) {
+                Some(c) if n[c..c + 4].iter().all(|v| value_ok(v.a) && value_ok(v.b)) => {}
+                _ => return false,
+            }
+        }
+    }
+    if (inner, full, compact) != (al.inner, al.full, al.compact) {
+        return false;
+    }
+    let mut cells = 1 + 8 * u64::from(inner) + 4 * u64::from(full) + u64::from(compact);
+    for (head, size) in [(al.free8, 8), (al.free4, 4), (al.free1, 1)] {
+        let mut b = head;
+        while b != NONE {
+            let Some(c) = block(b, size) else {
+                return false;
+            };
+            cells += size as u64;
+            if cells > bump as u64 {
+                return false;
+            }
+            b = n[c].a;
+        }
+    }
+    cells == bump as u64
+}
+
 /// Mutable view of the pool plus the model: the engine every update runs on.
 pub(crate) struct Ctx<'p> {
     pub(crate) n: &'p mut [Node],
@@ -860,7 +950,7 @@ impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
             n.a = u32::from_le_bytes([b[0], b[1], b[2], b[3]]);
             n.b = u32::from_le_bytes([b[4], b[5], b[6], b[7]]);
         }
-        self.al = Alloc {
+        let al = Alloc {
             bump,
             free8,
             free4,
@@ -869,6 +959,12 @@ impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
             full,
             compact,
         };
+        // The nodes' links are indices every traversal follows unchecked:
+        // believe them only once they form a tree inside the pool.
+        if !pool_is_consistent(pool, &al) {
+            return Err(SnapshotError::Malformed);
+        }
+        self.al = al;
         Ok(())
     }
 
@@ -1443,5 +1539,159 @@ mod tests {
             assert_eq!(t.integrate_point(&p, true), Err(OctreeError::OutOfRange));
         }
         assert!(t.is_empty());
+    }
+
+    /// A saved tree with inner, compact and full blocks and freed (pruned)
+    /// blocks on the free lists, as snapshot bytes; and its `bump`.
+    fn saved_tree() -> (Vec<Leaf>, Vec<u8>, usize) {
+        use crate::snapshot::Writer;
+        let mut t = tree(4096, 0.01);
+        for i in 0..40u16 {
+            t.integrate(Key::new(30_000 + i, 31_000, 32_000 + i % 3), i % 4 != 0)
+                .unwrap();
+        }
+        // Three distinct values under one depth-15 node: a full block.
+        for (dx, hits) in [(0u16, 1), (1, 2)] {
+            for _ in 0..hits {
+                t.integrate(Key::new(10_000 + dx, 10_000, 10_000), true)
+                    .unwrap();
+            }
+        }
+        t.integrate(Key::new(10_000, 10_001, 10_000), false)
+            .unwrap();
+        // Eight equal voxels prune to one leaf: their block is freed.
+        for j in 0..8u16 {
+            let k = Key::new(20_000 + (j & 1), 20_000 + (j >> 1 & 1), 20_000 + (j >> 2));
+            t.set_log_odds(k, 1.0).unwrap();
+        }
+        assert!(t.al.free1 != NONE || t.al.free4 != NONE || t.al.free8 != NONE);
+        assert!(t.al.inner > 0 && t.al.compact > 0 && t.al.full > 0);
+        let mut buf = vec![0u8; 64 * 1024];
+        let mut w = Writer::new(&mut buf).unwrap();
+        t.save(&mut w).unwrap();
+        let n = w.finish().unwrap();
+        buf.truncate(n);
+        (t.leaves().collect(), buf, t.al.bump as usize)
+    }
+
+    /// Rewrites the allocator words and the nodes of a saved tree, then
+    /// re-seals the checksum.
+    fn patched(bytes: &[u8], bump: usize, f: impl FnOnce(&mut [u32], &mut [u32])) -> Vec<u8> {
+        let mut b = bytes.to_vec();
+        let nodes = b.len() - 8 * bump;
+        let words = |r: &[u8]| -> Vec<u32> {
+            r.chunks_exact(4)
+                .map(|c| u32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect()
+        };
+        let mut al = words(&b[nodes - 28..nodes]);
+        let mut pool = words(&b[nodes..]);
+        f(&mut al, &mut pool);
+        for (o, v) in al.iter().chain(pool.iter()).enumerate() {
+            let at = nodes - 28 + 4 * o;
+            b[at..at + 4].copy_from_slice(&v.to_le_bytes());
+        }
+        let crc = crate::snapshot::crc32(0, &b[crate::snapshot::HEADER_LEN..]);
+        b[12..16].copy_from_slice(&crc.to_le_bytes());
+        b
+    }
+
+    fn restore(t: &mut Octree<Vec<Node>>, bytes: &[u8]) -> Result<(), SnapshotError> {
+        let mut r = Reader::open(bytes)?;
+        t.restore(&mut r)?;
+        r.finish()
+    }
+
+    #[test]
+    fn restore_round_trips_a_tree_with_free_blocks() {
+        let (leaves, bytes, bump) = saved_tree();
+        let mut t = tree(4096, 0.01);
+        restore(&mut t, &bytes).unwrap();
+        assert_eq!(t.leaves().collect::<Vec<_>>(), leaves);
+        // The same words patched with themselves: still accepted.
+        restore(&mut t, &patched(&bytes, bump, |_, _| {})).unwrap();
+        // A pool too small for the snapshot is a mismatch.
+        let mut small = tree(bump - 1, 0.01);
+        assert_eq!(restore(&mut small, &bytes), Err(SnapshotError::Mismatch));
+    }
+
+    #[test]
+    fn restore_refuses_a_pool_that_is_not_a_tree_and_empties_the_tree() {
+        let (_, bytes, bump) = saved_tree();
+        // Word offsets: allocator [bump, free8, free4, free1, inner, full,
+        // compact]; node k is pool[2k] (link) and pool[2k + 1] (value).
+        let root_block = |p: &[u32]| p[0] as usize;
+        let cases: Vec<(&str, Vec<u8>)> = vec![
+            // Found by the `snapshot` fuzz target: the traversal indexed
+            // 2^31 cells past the pool and panicked.
+            (
+                "root link past the pool",
+                patched(&bytes, bump, |_, p| p[0] = 0x7FFF_FF00),
+            ),
+            (
+                "link to the last cell",
+                patched(&bytes, bump, |_, p| p[0] = bump as u32 - 1),
+            ),
+            (
+                "link to the root cell",
+                patched(&bytes, bump, |_, p| p[0] = 0),
+            ),
+            (
+                "a child sharing its parent's block",
+                patched(&bytes, bump, |_, p| {
+                    let c = root_block(p);
+                    let j = (0..8).find(|&j| p[2 * (c + j)] != NONE).unwrap();
+                    let grandchildren = p[2 * (c + j)] as usize;
+                    p[2 * (grandchildren + 1)] = c as u32;
+                }),
+            ),
+            (
+                "inner count off by one",
+                patched(&bytes, bump, |a, _| a[4] += 1),
+            ),
+            (
+                "compact count off by one",
+                patched(&bytes, bump, |a, _| a[6] -= 1),
+            ),
+            (
+                "a NaN value",
+                patched(&bytes, bump, |_, p| p[1] = 0x7FC0_0001),
+            ),
+            (
+                "an infinite value",
+                patched(&bytes, bump, |_, p| p[1] = f32::INFINITY.to_bits()),
+            ),
+            (
+                "a free list through live cells",
+                patched(&bytes, bump, |a, p| a[3] = root_block(p) as u32),
+            ),
+            (
+                "a free list cycle",
+                patched(&bytes, bump, |a, p| {
+                    let head = [a[1], a[2], a[3]].into_iter().find(|&h| h != NONE).unwrap();
+                    p[2 * head as usize] = head;
+                }),
+            ),
+            (
+                "a free block past bump",
+                patched(&bytes, bump, |a, _| a[3] = bump as u32),
+            ),
+        ];
+        for (what, bad) in cases {
+            let mut t = tree(4096, 0.01);
+            t.integrate(Key::new(1, 2, 3), true).unwrap();
+            assert_eq!(
+                restore(&mut t, &bad),
+                Err(SnapshotError::Malformed),
+                "{what}"
+            );
+            assert!(
+                t.is_empty() && t.leaves().next().is_none(),
+                "{what}: tree not emptied"
+            );
+            // The emptied tree is usable.
+            t.integrate(Key::new(1, 2, 3), true).unwrap();
+            assert!(t.is_occupied(Key::new(1, 2, 3)), "{what}");
+        }
     }
 }
