@@ -1,11 +1,15 @@
 //! The evaluation harness behind `gazegrasp eval`: many trials over objects,
-//! trials and strategies, run in parallel, reported like the paper's Table I.
+//! trials, strategies and (α, β) settings, run in parallel, reported like the
+//! paper's Table I (per-object view counts, success and collision
+//! probability) and Fig. 8 (per-object success bars).
 //!
 //! Determinism: every trial's seed is a pure function of (base seed, object
-//! name, trial index), results are stored by their position in the plan, and
-//! the random baseline of a trial is run after — and with the view budget of
-//! — the nbv run of the same object and trial. So `trials.csv` is the same
-//! whatever the number of worker threads.
+//! name, trial index) — so every strategy and every (α, β) sees the same
+//! object pose and camera noise — results are stored by their position in the
+//! plan, and the random baseline of a trial is run after — and with the
+//! per-phase view budget of — the nbv run of the same object, trial and
+//! (α, β), as in the paper's Sec. IV-A. So `trials.csv` is the same whatever
+//! the number of worker threads.
 
 use std::fmt::Write as _;
 use std::sync::Mutex;
@@ -49,6 +53,23 @@ impl EvalStrategy {
     }
 }
 
+/// The controller's two thresholds: execute when p_collision < α (Alg 5),
+/// stop safety exploration when u2 ≤ β (Alg 3).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct Thresholds {
+    /// α.
+    pub alpha: f32,
+    /// β.
+    pub beta: f32,
+}
+
+impl Thresholds {
+    /// A short label for directory names: `a0.1_b0.02`.
+    pub fn label(&self) -> String {
+        format!("a{}_b{}", self.alpha, self.beta)
+    }
+}
+
 /// One planned trial.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TrialSpec {
@@ -60,6 +81,8 @@ pub struct TrialSpec {
     pub strategy: EvalStrategy,
     /// The trial's seed (scene pose, camera noise, controller).
     pub seed: u64,
+    /// α and β of the trial.
+    pub thresholds: Thresholds,
     /// For the random baseline: nbv's (phase 1, phase 2) view counts.
     pub budget: Option<(u8, u8)>,
 }
@@ -84,6 +107,8 @@ pub struct TrialOutcome {
     pub verdict: String,
     /// Free-text reason.
     pub reason: String,
+    /// Simulated duration of the trial, s (deterministic).
+    pub sim_s: f64,
     /// Wall-clock time of the trial, ms (not part of the determinism).
     pub trial_ms: f64,
 }
@@ -109,14 +134,18 @@ pub fn trial_seed(base: u64, object: &str, trial: u32) -> u64 {
     r.next_u64()
 }
 
-/// Runs every (object, trial) pair with the given strategies, `jobs` threads
-/// in parallel. `run` runs one trial; `progress` is called after each pair.
-/// Records come back in plan order: objects as given, trials ascending,
-/// strategies in the order given.
+/// Runs every (thresholds, object, trial) unit with the given strategies,
+/// `jobs` threads in parallel. `run` runs one trial; `progress` is called
+/// after each trial. Records come back in plan order: thresholds as given,
+/// then objects as given, trials ascending, strategies in the order given.
+/// Within a unit nbv runs first, so that random (if asked for) gets nbv's
+/// per-phase view counts as its budget; without nbv, random has none.
+#[allow(clippy::too_many_arguments)]
 pub fn run_plan<F, P>(
     objects: &[String],
     trials: u32,
     strategies: &[EvalStrategy],
+    thresholds: &[Thresholds],
     base_seed: u64,
     jobs: usize,
     run: F,
@@ -124,31 +153,36 @@ pub fn run_plan<F, P>(
 ) -> Vec<TrialRecord>
 where
     F: Fn(&TrialSpec) -> TrialOutcome + Sync,
-    P: Fn() + Sync,
+    P: Fn(&TrialRecord) + Sync,
 {
-    let pairs: Vec<(usize, u32)> = (0..objects.len())
-        .flat_map(|o| (0..trials).map(move |t| (o, t)))
+    let units: Vec<(usize, usize, u32)> = (0..thresholds.len())
+        .flat_map(|c| (0..objects.len()).flat_map(move |o| (0..trials).map(move |t| (c, o, t))))
         .collect();
     let slots: Vec<Mutex<Vec<TrialRecord>>> =
-        pairs.iter().map(|_| Mutex::new(Vec::new())).collect();
+        units.iter().map(|_| Mutex::new(Vec::new())).collect();
     let next = AtomicUsize::new(0);
-    let jobs = jobs.max(1).min(pairs.len().max(1));
+    let jobs = jobs.max(1).min(units.len().max(1));
+    // Strategies without repeats, nbv first.
+    let mut order: Vec<EvalStrategy> = Vec::new();
+    for s in strategies {
+        if !order.contains(s) {
+            order.push(*s);
+        }
+    }
+    order.sort_by_key(|s| (*s != EvalStrategy::Nbv) as u8);
     std::thread::scope(|s| {
         for _ in 0..jobs {
             s.spawn(|| {
                 loop {
                     let i = next.fetch_add(1, Ordering::Relaxed);
-                    let Some(&(o, t)) = pairs.get(i) else {
+                    let Some(&(c, o, t)) = units.get(i) else {
                         break;
                     };
                     let object = &objects[o];
                     let seed = trial_seed(base_seed, object, t);
                     let mut nbv_budget: Option<(u8, u8)> = None;
                     let mut out = Vec::new();
-                    // nbv first, so the random baseline knows its budget.
-                    let mut order: Vec<EvalStrategy> = strategies.to_vec();
-                    order.sort_by_key(|s| (*s != EvalStrategy::Nbv) as u8);
-                    for strategy in order {
+                    for &strategy in &order {
                         let budget = if strategy == EvalStrategy::Random {
                             nbv_budget
                         } else {
@@ -159,20 +193,22 @@ where
                             trial: t,
                             strategy,
                             seed,
+                            thresholds: thresholds[c],
                             budget,
                         };
                         let outcome = run(&spec);
                         if strategy == EvalStrategy::Nbv {
                             nbv_budget = Some((outcome.views_phase1, outcome.views_phase2));
                         }
-                        out.push(TrialRecord { spec, outcome });
+                        let rec = TrialRecord { spec, outcome };
+                        progress(&rec);
+                        out.push(rec);
                     }
                     // Back to the caller's strategy order.
-                    out.sort_by_key(|r| strategies.iter().position(|s| *s == r.spec.strategy));
+                    out.sort_by_key(|r| order_in(strategies, r.spec.strategy));
                     if let Ok(mut slot) = slots[i].lock() {
                         *slot = out;
                     }
-                    progress();
                 }
             });
         }
@@ -183,12 +219,49 @@ where
         .collect()
 }
 
-/// `trials.csv`: one row a trial. Times are the only non-deterministic
-/// column and come last.
+fn order_in(strategies: &[EvalStrategy], s: EvalStrategy) -> usize {
+    strategies
+        .iter()
+        .position(|x| *x == s)
+        .unwrap_or(usize::MAX)
+}
+
+/// The records of one (α, β) setting, in plan order.
+pub fn records_of(records: &[TrialRecord], t: Thresholds) -> Vec<TrialRecord> {
+    records
+        .iter()
+        .filter(|r| r.spec.thresholds == t)
+        .cloned()
+        .collect()
+}
+
+/// The columns of `trials.csv`, in order. `trial_ms` (wall clock) is the
+/// only non-deterministic one and comes last.
+pub const CSV_COLUMNS: [&str; 17] = [
+    "object",
+    "trial",
+    "strategy",
+    "seed",
+    "alpha",
+    "beta",
+    "budget_phase1",
+    "budget_phase2",
+    "views_phase1",
+    "views_phase2",
+    "grasp_views",
+    "p_collision",
+    "rejections",
+    "success",
+    "verdict",
+    "reason",
+    "sim_s",
+];
+
+/// `trials.csv`: one row a trial ([`CSV_COLUMNS`], then `trial_ms` when
+/// `with_times`). An empty `p_collision` means no decision was made; empty
+/// budgets mean none was imposed.
 pub fn trials_csv(records: &[TrialRecord], with_times: bool) -> String {
-    let mut s = String::from(
-        "object,trial,strategy,seed,views_phase1,views_phase2,grasp_views,p_collision,rejections,success,verdict,reason",
-    );
+    let mut s = CSV_COLUMNS.join(",");
     if with_times {
         s.push_str(",trial_ms");
     }
@@ -200,13 +273,21 @@ pub fn trials_csv(records: &[TrialRecord], with_times: bool) -> String {
         } else {
             String::new()
         };
+        let (b1, b2) = match r.spec.budget {
+            Some((a, b)) => (a.to_string(), b.to_string()),
+            None => (String::new(), String::new()),
+        };
         let _ = write!(
             s,
-            "{},{},{},{},{},{},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{:.2}",
             csv_field(&r.spec.object),
             r.spec.trial,
             r.spec.strategy.name(),
             r.spec.seed,
+            r.spec.thresholds.alpha,
+            r.spec.thresholds.beta,
+            b1,
+            b2,
             o.views_phase1,
             o.views_phase2,
             o.grasp_views,
@@ -214,7 +295,8 @@ pub fn trials_csv(records: &[TrialRecord], with_times: bool) -> String {
             o.rejections,
             o.success as u8,
             csv_field(&o.verdict),
-            csv_field(&o.reason)
+            csv_field(&o.reason),
+            o.sim_s
         );
         if with_times {
             let _ = write!(s, ",{:.1}", o.trial_ms);
@@ -239,7 +321,8 @@ pub struct StrategySummary {
     pub trials: usize,
     /// Fraction judged successful.
     pub success_rate: f64,
-    /// Mean |V| when the grasp was fixed.
+    /// Mean |V| when the grasp was fixed (t of Γ_t in Table I), over the
+    /// trials that fixed one (a trial that never found a grasp has none).
     pub grasp_views: f64,
     /// Mean p_collision over trials that reached a decision.
     pub mean_p_collision: f64,
@@ -247,6 +330,10 @@ pub struct StrategySummary {
     pub views_phase1: f64,
     /// Mean phase-2 views.
     pub views_phase2: f64,
+    /// Mean views of the whole trial (phase 1 + phase 2).
+    pub views_total: f64,
+    /// Mean reject cycles.
+    pub rejections: f64,
 }
 
 fn mean(xs: impl Iterator<Item = f64>) -> f64 {
@@ -271,7 +358,11 @@ pub fn summarise(
     StrategySummary {
         trials: rs.len(),
         success_rate: mean(rs.iter().map(|r| r.outcome.success as u8 as f64)),
-        grasp_views: mean(rs.iter().map(|r| r.outcome.grasp_views as f64)),
+        grasp_views: mean(
+            rs.iter()
+                .filter(|r| r.outcome.grasp_views > 0)
+                .map(|r| r.outcome.grasp_views as f64),
+        ),
         mean_p_collision: mean(
             rs.iter()
                 .filter(|r| r.outcome.p_collision.is_finite())
@@ -279,6 +370,11 @@ pub fn summarise(
         ),
         views_phase1: mean(rs.iter().map(|r| r.outcome.views_phase1 as f64)),
         views_phase2: mean(rs.iter().map(|r| r.outcome.views_phase2 as f64)),
+        views_total: mean(
+            rs.iter()
+                .map(|r| r.outcome.views_phase1 as f64 + r.outcome.views_phase2 as f64),
+        ),
+        rejections: mean(rs.iter().map(|r| r.outcome.rejections as f64)),
     }
 }
 
@@ -409,6 +505,71 @@ fn finite_or_null(x: f64) -> serde_json::Value {
     }
 }
 
+/// The calibration curve of an (α, β) sweep: per setting and strategy, the
+/// success rate against the views spent (`calibration.md`).
+pub fn calibration_md(
+    records: &[TrialRecord],
+    thresholds: &[Thresholds],
+    strategies: &[EvalStrategy],
+) -> String {
+    let mut s = String::from(
+        "# α/β calibration: success against views\n\n\
+         | α | β | strategy | trials | success | grasp views | phase 1 views | phase 2 views | all views | rejections | mean p_collision |\n\
+         |---|---|---|---|---|---|---|---|---|---|---|\n",
+    );
+    for t in thresholds {
+        let rs = records_of(records, *t);
+        for st in strategies {
+            let m = summarise(&rs, *st, None);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+                t.alpha,
+                t.beta,
+                st.name(),
+                m.trials,
+                fmt_rate(m.success_rate),
+                fmt_rate(m.grasp_views),
+                fmt_rate(m.views_phase1),
+                fmt_rate(m.views_phase2),
+                fmt_rate(m.views_total),
+                fmt_rate(m.rejections),
+                fmt_p(m.mean_p_collision)
+            );
+        }
+    }
+    s
+}
+
+/// `calibration.json`: one object per (α, β) and strategy.
+pub fn calibration_json(
+    records: &[TrialRecord],
+    thresholds: &[Thresholds],
+    strategies: &[EvalStrategy],
+) -> serde_json::Value {
+    let mut rows = Vec::new();
+    for t in thresholds {
+        let rs = records_of(records, *t);
+        for st in strategies {
+            let m = summarise(&rs, *st, None);
+            rows.push(serde_json::json!({
+                "alpha": t.alpha,
+                "beta": t.beta,
+                "strategy": st.name(),
+                "trials": m.trials,
+                "success_rate": finite_or_null(m.success_rate),
+                "grasp_views": finite_or_null(m.grasp_views),
+                "views_phase1": finite_or_null(m.views_phase1),
+                "views_phase2": finite_or_null(m.views_phase2),
+                "views_total": finite_or_null(m.views_total),
+                "rejections": finite_or_null(m.rejections),
+                "mean_p_collision": finite_or_null(m.mean_p_collision),
+            }));
+        }
+    }
+    serde_json::Value::Array(rows)
+}
+
 /// `success.svg`: per-object success rate per strategy, grouped bars like the
 /// paper's Fig. 8. Text is drawn by the SVG viewer, so no font files are
 /// needed.
@@ -500,6 +661,11 @@ pub fn success_svg(records: &[TrialRecord], strategies: &[EvalStrategy]) -> Resu
 mod tests {
     use super::*;
 
+    const T: Thresholds = Thresholds {
+        alpha: 0.1,
+        beta: 0.02,
+    };
+
     fn fake(spec: &TrialSpec) -> TrialOutcome {
         // A deterministic outcome from the seed; random "fails" more.
         let mut r = gazegrasp_core::rng::Prng::new(spec.seed ^ spec.strategy as u64);
@@ -522,6 +688,7 @@ mod tests {
             rejections: 0,
             verdict: "success".into(),
             reason: "a, \"quoted\"".into(),
+            sim_s: 2.0,
             trial_ms: 1.0,
         }
     }
@@ -533,8 +700,8 @@ mod tests {
             .map(|s| s.to_string())
             .collect();
         let st = [EvalStrategy::Random, EvalStrategy::Nbv];
-        let a = run_plan(&objs, 3, &st, 7, 1, fake, || {});
-        let b = run_plan(&objs, 3, &st, 7, 4, fake, || {});
+        let a = run_plan(&objs, 3, &st, &[T], 7, 1, fake, |_| {});
+        let b = run_plan(&objs, 3, &st, &[T], 7, 4, fake, |_| {});
         assert_eq!(trials_csv(&a, false), trials_csv(&b, false));
         assert_eq!(a.len(), 18);
         // Caller's strategy order is kept; random carries nbv's budget.
@@ -561,7 +728,7 @@ mod tests {
     fn table_and_summary_agree_with_the_csv() {
         let objs: Vec<String> = ["mug1", "coke"].iter().map(|s| s.to_string()).collect();
         let st = [EvalStrategy::Nbv, EvalStrategy::Random];
-        let recs = run_plan(&objs, 4, &st, 3, 2, fake, || {});
+        let recs = run_plan(&objs, 4, &st, &[T], 3, 2, fake, |_| {});
         let csv = trials_csv(&recs, false);
         // Recount the successes from the CSV text.
         let mut succ = [0usize; 2];
@@ -571,7 +738,7 @@ mod tests {
             let cols: Vec<&str> = line.split(',').collect();
             let i = if cols[2] == "nbv" { 0 } else { 1 };
             n[i] += 1;
-            succ[i] += (cols[9] == "1") as usize;
+            succ[i] += (cols[13] == "1") as usize;
         }
         let js = summary_json(&recs, &st, 1.0);
         for (i, name) in ["nbv", "random"].iter().enumerate() {

@@ -30,6 +30,8 @@ enum Command {
     Scenes(cmd::scenes::ScenesArgs),
     /// Render views of Ξ of a simulated scene and write the object cloud Γ (PLY).
     Cloud(cmd::cloud::CloudArgs),
+    /// Evaluate strategies over objects × trials (Table I, Fig. 8); sweep α and β.
+    Eval(cmd::eval::EvalArgs),
     /// Benchmarks of the core's stages.
     Bench {
         #[command(subcommand)]
@@ -79,6 +81,7 @@ fn main() -> std::process::ExitCode {
             Command::Map(a) => cmd::map::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
+            Command::Eval(a) => cmd::eval::run(&a),
             Command::Bench { what } => match what {
                 BenchWhat::Nbv(a) => cmd::bench_nbv::run(&a),
                 BenchWhat::Map(a) => cmd::bench::run_map(&a),

@@ -200,6 +200,11 @@ pub struct TrialSetup {
     pub active: ActiveConfig,
     /// Camera noise on or off.
     pub noise: bool,
+    /// The simulated camera (640×480 by default; `CarmineConfig::qvga()`
+    /// for the decimated 320×240 mode). Noise is switched by `noise`.
+    pub camera: CarmineConfig,
+    /// Grasp planner parameters.
+    pub planner: PlannerConfig,
     /// Storage capacities.
     pub capacities: Capacities,
     /// Give up after this much simulated time.
@@ -216,6 +221,8 @@ impl TrialSetup {
             controller: Config::default(),
             active: ActiveConfig::standard(),
             noise: true,
+            camera: CarmineConfig::vga(),
+            planner: PlannerConfig::default(),
             capacities: Capacities::default(),
             max_sim_time: Duration::from_secs(900),
         }
@@ -265,13 +272,13 @@ pub fn run_trial(
     let scene = Arc::new(scene);
     let views = ViewSet::standard();
     let cam_cfg = if setup.noise {
-        CarmineConfig::vga()
+        setup.camera
     } else {
-        CarmineConfig::vga().noise_free()
+        setup.camera.noise_free()
     };
     let pixels = cam_cfg.intrinsics.pixel_count();
     let mut storage = HostStorage::new(&setup.capacities, pixels);
-    let planner = Planner::new(PlannerConfig::default());
+    let planner = Planner::new(setup.planner);
     let backend = ActiveVision::new(setup.active, views.clone(), models, planner, storage.lend())
         .map_err(|e| anyhow!("backend: {e}"))?;
     let controller = Controller::new(backend, setup.controller, setup.seed)

@@ -5,6 +5,7 @@ pub mod bench_nbv;
 pub mod bench_perception;
 pub mod cloud;
 pub mod demo;
+pub mod eval;
 pub mod grasp;
 pub mod map;
 pub mod run;

@@ -1,0 +1,447 @@
+//! `gazegrasp eval`: every object × trial × strategy (× α, β) on the
+//! simulator, in parallel, written as `trials.csv`, `table1.md` (the paper's
+//! Table I), `success.svg` (its Fig. 8) and `summary.json`; with several α or
+//! β values also `calibration.md`/`calibration.json` and one sub-directory of
+//! outputs per setting. The harness (seeds, plan order, reports) is
+//! [`gazegrasp_firmware::eval`].
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{Context, Result, anyhow, bail};
+use clap::Args;
+use gazegrasp_core::controller::{Config, Strategy, ViewBudget};
+use gazegrasp_core::grasp::GraspType;
+use gazegrasp_firmware::eval::{
+    EvalStrategy, Thresholds, TrialOutcome, TrialRecord, TrialSpec, calibration_json,
+    calibration_md, records_of, run_plan, success_svg, summarise, summary_json, table1_md,
+    trials_csv,
+};
+use gazegrasp_firmware::trial::{Model, TrialSetup, learn_models, run_trial};
+use gazegrasp_sim::camera::CarmineConfig;
+use gazegrasp_sim::capture::load_scene;
+use gazegrasp_sim::objects::BUILTIN_OBJECTS;
+use gazegrasp_sim::scene::Scene;
+use gazegrasp_sim::scene_file::load_scene_file;
+use indicatif::{ProgressBar, ProgressStyle};
+
+/// Arguments of `gazegrasp eval`.
+#[derive(Args, Debug, Clone)]
+pub struct EvalArgs {
+    /// `all` (the 14 built-in objects), or a comma-separated list of built-in
+    /// names and scene files. Default: all, unless --scene-dir is given.
+    #[arg(long)]
+    pub objects: Option<String>,
+    /// Also evaluate every scene file (*.toml) in this folder; a malformed one
+    /// is reported and skipped.
+    #[arg(long)]
+    pub scene_dir: Option<PathBuf>,
+    /// Trials per object (each with its own object pose).
+    #[arg(long, default_value_t = 4)]
+    pub trials: u32,
+    /// Comma-separated strategies: nbv, random, full, single.
+    #[arg(long, default_value = "nbv,random")]
+    pub strategies: String,
+    /// Base seed: a trial's seed is derived from (seed, object, trial).
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Worker threads (default: the number of cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Comma-separated α values (execute when p_collision < α).
+    #[arg(long)]
+    pub alpha: Option<String>,
+    /// Comma-separated β values (stop safety exploration when u2 ≤ β).
+    #[arg(long)]
+    pub beta: Option<String>,
+    /// Simulated camera: vga (640×480, the paper's) or qvga (decimated 320×240).
+    #[arg(long, default_value = "vga")]
+    pub camera: String,
+    /// Fastest configuration, for smoke tests: qvga camera, a 5 mm map, a
+    /// smaller grasp planner (fewer candidates and annealing steps), at most
+    /// 3 views in phase 1 and 2 per safety phase. Not the method's settings:
+    /// do not report its figures.
+    #[arg(long)]
+    pub quick: bool,
+    /// Output directory.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// A scene to evaluate and its name in the reports.
+struct Named {
+    name: String,
+    scene: Scene,
+}
+
+fn parse_list<T: std::str::FromStr>(flag: &str, s: &str) -> Result<Vec<T>>
+where
+    T::Err: std::fmt::Display,
+{
+    s.split(',')
+        .map(|x| x.trim())
+        .filter(|x| !x.is_empty())
+        .map(|x| x.parse::<T>().map_err(|e| anyhow!("--{flag} {x:?}: {e}")))
+        .collect()
+}
+
+/// Parses `nbv,random,…`.
+pub fn parse_strategies(s: &str) -> Result<Vec<EvalStrategy>> {
+    let mut out = Vec::new();
+    for name in s.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+        let st = EvalStrategy::parse(name)
+            .ok_or_else(|| anyhow!("unknown strategy {name:?}: use nbv, random, full or single"))?;
+        if !out.contains(&st) {
+            out.push(st);
+        }
+    }
+    if out.is_empty() {
+        bail!("--strategies is empty");
+    }
+    Ok(out)
+}
+
+/// Scene files that could not be used: (path, why).
+type Skipped = Vec<(PathBuf, String)>;
+
+/// Every scene file (*.toml) in `dir`, by file name; the malformed ones come
+/// back as (path, error).
+fn scenes_in_dir(dir: &Path) -> Result<(Vec<Named>, Skipped)> {
+    let mut paths: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("reading --scene-dir {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| {
+            p.is_file()
+                && p.extension()
+                    .and_then(|e| e.to_str())
+                    .is_some_and(|e| e.eq_ignore_ascii_case("toml"))
+        })
+        .collect();
+    paths.sort();
+    let mut ok = Vec::new();
+    let mut bad = Vec::new();
+    for p in paths {
+        let name = p
+            .file_stem()
+            .and_then(|s| s.to_str())
+            .unwrap_or("scene")
+            .to_string();
+        match load_scene_file(&p) {
+            Ok(scene) if scene.objects.is_empty() => {
+                bad.push((p, "the scene has no object".to_string()));
+            }
+            Ok(scene) => ok.push(Named { name, scene }),
+            Err(e) => bad.push((p, e.to_string())),
+        }
+    }
+    Ok((ok, bad))
+}
+
+fn strategy_of(spec: &TrialSpec) -> Strategy {
+    match spec.strategy {
+        EvalStrategy::Nbv => Strategy::Nbv,
+        EvalStrategy::Random => Strategy::Random {
+            budget: spec
+                .budget
+                .map(|(phase1, phase2)| ViewBudget { phase1, phase2 }),
+        },
+        EvalStrategy::Full => Strategy::Full { views: 7 },
+        EvalStrategy::Single => Strategy::Single,
+    }
+}
+
+/// The quick profile: see `--quick`.
+fn make_quick(setup: &mut TrialSetup) {
+    setup.camera = CarmineConfig::qvga();
+    setup.active.resolution = 0.005;
+    setup.active.gain_cell_voxels = 1;
+    setup.capacities.candidates = 40;
+    setup.capacities.stage1 = 400;
+    setup.planner.query_samples = 2048;
+    setup.planner.stage1_steps = 12;
+    setup.planner.stage2_steps = 12;
+    setup.controller.max_views = 3;
+    setup.controller.max_safety_views = 2;
+}
+
+/// Runs one planned trial; errors become a row with verdict `error`.
+fn run_one(spec: &TrialSpec, scene: &Scene, models: &[Model], base: &TrialSetup) -> TrialOutcome {
+    let mut setup = base.clone();
+    setup.scene = scene.clone();
+    setup.seed = spec.seed;
+    setup.controller = Config {
+        strategy: strategy_of(spec),
+        alpha: spec.thresholds.alpha,
+        beta: spec.thresholds.beta,
+        ..base.controller
+    };
+    let wall = Instant::now();
+    match run_trial(&setup, models, |_| {}) {
+        Ok(r) => TrialOutcome {
+            success: r.verdict == "success",
+            views_phase1: r.summary.views_phase1,
+            views_phase2: r.summary.views_phase2,
+            grasp_views: r.summary.grasp_views,
+            p_collision: r.summary.p_collision.unwrap_or(f32::NAN),
+            rejections: r.summary.rejections,
+            verdict: r.verdict,
+            reason: r.reason,
+            sim_s: r.sim_time.as_secs_f64(),
+            trial_ms: r.trial_ms,
+        },
+        Err(e) => TrialOutcome {
+            success: false,
+            views_phase1: 0,
+            views_phase2: 0,
+            grasp_views: 0,
+            p_collision: f32::NAN,
+            rejections: 0,
+            verdict: "error".into(),
+            reason: format!("{e:#}"),
+            sim_s: 0.0,
+            trial_ms: wall.elapsed().as_secs_f64() * 1e3,
+        },
+    }
+}
+
+fn write(dir: &Path, name: &str, text: &str) -> Result<()> {
+    let p = dir.join(name);
+    std::fs::write(&p, text).with_context(|| format!("writing {}", p.display()))
+}
+
+/// Writes trials.csv, table1.md, success.svg and summary.json of `records`.
+fn write_reports(
+    dir: &Path,
+    records: &[TrialRecord],
+    strategies: &[EvalStrategy],
+    elapsed_s: f64,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    write(dir, "trials.csv", &trials_csv(records, true))?;
+    write(dir, "table1.md", &table1_md(records, strategies))?;
+    let svg = success_svg(records, strategies).map_err(|e| anyhow!("success.svg: {e}"))?;
+    write(dir, "success.svg", &svg)?;
+    let js = serde_json::to_string_pretty(&summary_json(records, strategies, elapsed_s))?;
+    write(dir, "summary.json", &(js + "\n"))
+}
+
+/// Runs `gazegrasp eval`.
+pub fn run(a: &EvalArgs) -> Result<()> {
+    let wall = Instant::now();
+    let strategies = parse_strategies(&a.strategies)?;
+    if a.trials == 0 {
+        bail!("--trials must be at least 1");
+    }
+    let defaults = Config::default();
+    let alphas: Vec<f32> = match &a.alpha {
+        Some(s) => parse_list("alpha", s)?,
+        None => vec![defaults.alpha],
+    };
+    let betas: Vec<f32> = match &a.beta {
+        Some(s) => parse_list("beta", s)?,
+        None => vec![defaults.beta],
+    };
+    let mut thresholds = Vec::new();
+    for &alpha in &alphas {
+        for &beta in &betas {
+            let c = Config {
+                alpha,
+                beta,
+                ..defaults
+            };
+            c.validate()
+                .map_err(|e| anyhow!("α = {alpha}, β = {beta}: {e}"))?;
+            thresholds.push(Thresholds { alpha, beta });
+        }
+    }
+    if thresholds.is_empty() {
+        bail!("no α/β setting to run");
+    }
+
+    // The scenes.
+    let mut scenes: Vec<Named> = Vec::new();
+    let objects = match (&a.objects, &a.scene_dir) {
+        (Some(o), _) => Some(o.as_str()),
+        (None, None) => Some("all"),
+        (None, Some(_)) => None,
+    };
+    if let Some(list) = objects {
+        if list.trim() == "all" {
+            for o in &BUILTIN_OBJECTS {
+                let scene = load_scene(o.name).map_err(|e| anyhow!("{e}"))?;
+                scenes.push(Named {
+                    name: o.name.to_string(),
+                    scene,
+                });
+            }
+        } else {
+            for name in list.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+                let scene = load_scene(name).map_err(|e| anyhow!("{e}"))?;
+                let name = Path::new(name)
+                    .file_stem()
+                    .and_then(|s| s.to_str())
+                    .unwrap_or(name)
+                    .to_string();
+                scenes.push(Named { name, scene });
+            }
+        }
+    }
+    let mut skipped = Vec::new();
+    if let Some(dir) = &a.scene_dir {
+        let (ok, bad) = scenes_in_dir(dir)?;
+        for (p, e) in &bad {
+            eprintln!("skipping scene {}: {e}", p.display());
+        }
+        skipped = bad;
+        scenes.extend(ok);
+    }
+    for (i, s) in scenes.iter().enumerate() {
+        if scenes[..i].iter().any(|t| t.name == s.name) {
+            bail!("two scenes are named {:?}", s.name);
+        }
+    }
+    if scenes.is_empty() {
+        bail!("no scene to evaluate");
+    }
+    let names: Vec<String> = scenes.iter().map(|s| s.name.clone()).collect();
+
+    // The trial configuration shared by every trial.
+    let mut base = TrialSetup::new(scenes[0].scene.clone(), 0);
+    base.camera = match a.camera.as_str() {
+        "vga" => CarmineConfig::vga(),
+        "qvga" => CarmineConfig::qvga(),
+        other => bail!("--camera wants vga or qvga, got {other:?}"),
+    };
+    if a.quick {
+        make_quick(&mut base);
+    }
+    let models = learn_models(&GraspType::ALL)?;
+    let jobs = a
+        .jobs
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
+        .max(1);
+
+    let total = thresholds.len() * scenes.len() * a.trials as usize * strategies.len();
+    eprintln!(
+        "gazegrasp eval: {} objects × {} trials × {} strategies × {} α/β settings = {total} trials on {jobs} threads",
+        scenes.len(),
+        a.trials,
+        strategies.len(),
+        thresholds.len()
+    );
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(
+        ProgressStyle::with_template(
+            "{elapsed_precise} [{bar:40}] {pos}/{len} trials, eta {eta} {msg}",
+        )
+        .map_err(|e| anyhow!("progress bar: {e}"))?
+        .progress_chars("=> "),
+    );
+    let records = run_plan(
+        &names,
+        a.trials,
+        &strategies,
+        &thresholds,
+        a.seed,
+        jobs,
+        |spec| {
+            let scene = scenes
+                .iter()
+                .find(|s| s.name == spec.object)
+                .map(|s| &s.scene);
+            match scene {
+                Some(scene) => run_one(spec, scene, &models, &base),
+                None => TrialOutcome {
+                    success: false,
+                    views_phase1: 0,
+                    views_phase2: 0,
+                    grasp_views: 0,
+                    p_collision: f32::NAN,
+                    rejections: 0,
+                    verdict: "error".into(),
+                    reason: "unknown object".into(),
+                    sim_s: 0.0,
+                    trial_ms: 0.0,
+                },
+            }
+        },
+        |r| {
+            bar.set_message(format!(
+                "{} #{} {}: {}",
+                r.spec.object,
+                r.spec.trial,
+                r.spec.strategy.name(),
+                r.outcome.verdict
+            ));
+            bar.inc(1);
+        },
+    );
+    bar.finish_and_clear();
+    let elapsed_s = wall.elapsed().as_secs_f64();
+
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    if thresholds.len() == 1 {
+        write_reports(&a.out, &records, &strategies, elapsed_s)?;
+    } else {
+        write(&a.out, "trials.csv", &trials_csv(&records, true))?;
+        write(
+            &a.out,
+            "calibration.md",
+            &calibration_md(&records, &thresholds, &strategies),
+        )?;
+        let cj =
+            serde_json::to_string_pretty(&calibration_json(&records, &thresholds, &strategies))?;
+        write(&a.out, "calibration.json", &(cj + "\n"))?;
+        for t in &thresholds {
+            write_reports(
+                &a.out.join(t.label()),
+                &records_of(&records, *t),
+                &strategies,
+                elapsed_s,
+            )?;
+        }
+    }
+    if !skipped.is_empty() {
+        let mut s = String::new();
+        for (p, e) in &skipped {
+            s.push_str(&format!("{}: {e}\n", p.display()));
+        }
+        write(&a.out, "skipped.txt", &s)?;
+    }
+
+    // The clean summary.
+    println!(
+        "{} trials of {} objects in {elapsed_s:.1} s ({jobs} threads){}",
+        records.len(),
+        scenes.len(),
+        if skipped.is_empty() {
+            String::new()
+        } else {
+            format!("; {} scene file(s) skipped", skipped.len())
+        }
+    );
+    for t in &thresholds {
+        let rs = records_of(&records, *t);
+        for st in &strategies {
+            let m = summarise(&rs, *st, None);
+            println!(
+                "α = {:<5} β = {:<6} {:<7} success {:>5.1} % of {:>3}, grasp views {:.2}, views {:.2} + {:.2}, rejections {:.2}, mean p_collision {:.4}",
+                t.alpha,
+                t.beta,
+                st.name(),
+                100.0 * m.success_rate,
+                m.trials,
+                m.grasp_views,
+                m.views_phase1,
+                m.views_phase2,
+                m.rejections,
+                m.mean_p_collision
+            );
+        }
+    }
+    println!(
+        "paper (real robot): nbv 80.4 %, random 64.3 %, 4.92 grasp views; outputs in {}",
+        a.out.display()
+    );
+    Ok(())
+}
