@@ -11,8 +11,11 @@ pub enum Strategy {
     Nbv,
     /// The paper's baseline: every selection (Alg 2 and Alg 4) replaced by a
     /// uniform draw from Ξ − V. With a budget, phase 1 takes at least
-    /// `phase1` views and phase 2 exactly `phase2` (the numbers the nbv
-    /// strategy used on the same trial); without one, the nbv stop rules apply.
+    /// `phase1` views (more only while no grasp is known) and phase 2 exactly
+    /// `phase2` (the numbers the nbv strategy used on the same trial), and
+    /// then τ* is executed whatever its p_collision: the budget leaves no
+    /// views to cycle back with. Without a budget, the nbv stop rules and α
+    /// apply.
     Random {
         /// Optional per-phase view budget.
         budget: Option<ViewBudget>,

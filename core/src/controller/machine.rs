@@ -947,7 +947,16 @@ impl<B: Backend> Controller<B> {
             }
         };
         self.state.p_collision = Some(p);
-        let execute = p < self.config.alpha;
+        // The budgeted random baseline (the paper's Sec. IV-A) has no views
+        // left to cycle back with once both phases' budgets are spent: τ* is
+        // executed whatever its p_collision, as in the paper's trials (it
+        // executed trajectories with p_collision 1.0, Sec. IV-B).
+        let budget_spent = matches!(
+            self.config.strategy,
+            Strategy::Random { budget: Some(b) }
+                if self.state.views_phase1 >= b.phase1 && self.state.views_phase2 >= b.phase2
+        );
+        let execute = p < self.config.alpha || budget_spent;
         if execute {
             self.state.phase = Phase::Execute;
             self.emit(Event::Decision {

@@ -544,6 +544,52 @@ fn random_strategy_respects_the_budget() {
 }
 
 #[test]
+fn budgeted_random_executes_when_the_budget_is_spent() {
+    // Every grasp stays unsafe (p = 0.9 ≥ α whatever is seen).
+    let mut fake = Fake::new(34);
+    fake.p_initial = std::vec![0.9; 64];
+    fake.p_step = 0.0;
+    let budget = ViewBudget {
+        phase1: 3,
+        phase2: 2,
+    };
+    let config = Config {
+        strategy: Strategy::Random {
+            budget: Some(budget),
+        },
+        ..Config::default()
+    };
+    let mut c = ctrl(fake, config);
+    let trace = drive(&mut c, &mut Faults::default());
+    let s = c.summary();
+    // No reject cycle: exactly the budget, then τ* executes.
+    assert_eq!(s.phase, Phase::Done);
+    assert_eq!(s.rejections, 0);
+    assert_eq!((s.views_phase1, s.views_phase2), (3, 2));
+    assert_eq!(s.p_collision, Some(0.9));
+    assert!(trace.iter().any(|e| matches!(
+        e.event,
+        Event::Decision { execute: true, p_collision, .. } if p_collision == 0.9
+    )));
+
+    // Without a budget the same unsafe grasps are rejected (α applies).
+    let mut fake = Fake::new(34);
+    fake.p_initial = std::vec![0.9; 64];
+    fake.p_step = 0.0;
+    let mut c = ctrl(
+        fake,
+        Config {
+            strategy: Strategy::Random { budget: None },
+            ..Config::default()
+        },
+    );
+    drive(&mut c, &mut Faults::default());
+    let s = c.summary();
+    assert!(s.rejections >= 1);
+    assert!(!matches!(s.phase, Phase::Done));
+}
+
+#[test]
 fn full_and_single_strategies_skip_the_safety_phase() {
     let mut c = ctrl(
         Fake::new(34),
