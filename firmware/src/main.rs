@@ -32,6 +32,13 @@ enum Command {
     Cloud(cmd::cloud::CloudArgs),
     /// Evaluate strategies over objects × trials (Table I, Fig. 8); sweep α and β.
     Eval(cmd::eval::EvalArgs),
+    /// The hardware path: a trial on the Carmine and DLR/HIT II drivers
+    /// (feature `hw`).
+    #[cfg(feature = "hw")]
+    Hw {
+        #[command(subcommand)]
+        what: cmd::hw::HwCommand,
+    },
     /// Benchmarks of the core's stages.
     Bench {
         #[command(subcommand)]
@@ -82,6 +89,8 @@ fn main() -> std::process::ExitCode {
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Eval(a) => cmd::eval::run(&a),
+            #[cfg(feature = "hw")]
+            Command::Hw { what } => cmd::hw::run(&what),
             Command::Bench { what } => match what {
                 BenchWhat::Nbv(a) => cmd::bench_nbv::run(&a),
                 BenchWhat::Map(a) => cmd::bench::run_map(&a),

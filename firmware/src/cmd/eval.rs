@@ -17,8 +17,7 @@ use gazegrasp_firmware::eval::{
     calibration_md, records_of, run_plan, success_svg, summarise, summary_json, table1_md,
     trials_csv,
 };
-use gazegrasp_firmware::trial::{Model, TrialSetup, learn_models, run_trial};
-use gazegrasp_sim::camera::CarmineConfig;
+use gazegrasp_firmware::trial::{CameraMode, Model, TrialSetup, learn_models, run_trial};
 use gazegrasp_sim::capture::load_scene;
 use gazegrasp_sim::objects::BUILTIN_OBJECTS;
 use gazegrasp_sim::scene::Scene;
@@ -152,7 +151,7 @@ fn strategy_of(spec: &TrialSpec) -> Strategy {
 
 /// The quick profile: see `--quick`.
 fn make_quick(setup: &mut TrialSetup) {
-    setup.camera = CarmineConfig::qvga();
+    setup.camera = CameraMode::Qvga;
     setup.active.resolution = 0.005;
     setup.active.gain_cell_voxels = 1;
     setup.capacities.candidates = 40;
@@ -308,8 +307,8 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     // The trial configuration shared by every trial.
     let mut base = TrialSetup::new(scenes[0].scene.clone(), 0);
     base.camera = match a.camera.as_str() {
-        "vga" => CarmineConfig::vga(),
-        "qvga" => CarmineConfig::qvga(),
+        "vga" => CameraMode::Vga,
+        "qvga" => CameraMode::Qvga,
         other => bail!("--camera wants vga or qvga, got {other:?}"),
     };
     if a.quick {

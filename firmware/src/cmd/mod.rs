@@ -7,6 +7,8 @@ pub mod cloud;
 pub mod demo;
 pub mod eval;
 pub mod grasp;
+#[cfg(feature = "hw")]
+pub mod hw;
 pub mod map;
 pub mod run;
 pub mod scan;
