@@ -32,6 +32,8 @@ enum Command {
     Scenes(cmd::scenes::ScenesArgs),
     /// Render views of Ξ of a simulated scene and write the object cloud Γ (PLY).
     Cloud(cmd::cloud::CloudArgs),
+    /// Evaluate strategies over objects × trials (Table I, Fig. 8); sweep α and β.
+    Eval(cmd::eval::EvalArgs),
     /// The hardware path: a trial on the Carmine and DLR/HIT II drivers
     /// (feature `hw`).
     #[cfg(feature = "hw")]
@@ -89,6 +91,7 @@ fn main() -> std::process::ExitCode {
             Command::Map(a) => cmd::map::run(&a),
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
+            Command::Eval(a) => cmd::eval::run(&a),
             #[cfg(feature = "hw")]
             Command::Hw { what } => cmd::hw::run(&what),
             Command::Bench { what } => match what {
