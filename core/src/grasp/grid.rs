@@ -2,101 +2,130 @@
 //! neighbourhood queries (cloud points inside a hand box; query-density kernels
 //! near a link pose).
 //!
-//! Entries are `(cell key, index)` pairs sorted by key; the cells of a query box
-//! are visited row by row (a row of consecutive x cells is one contiguous key
-//! range, found by binary search). No heap: the entry storage is a slice lent
-//! by the caller, and its length is the capacity.
+//! The items are bucketed by cell with a counting sort (stable, O(n), so equal
+//! input gives equal order bit for bit). The caller lends one `(u32, u32)` slot
+//! per item; after a rebuild slot `c` holds in its first field the *end* of cell
+//! `c`'s run in the sorted order (a dense table over all cells, cell `c` spans
+//! `[end(c − 1), end(c))`), and slot `i` holds in its second field the index of
+//! the `i`-th item in that order. The grid therefore has at most as many cells
+//! as items: when the requested cell size would need more, it grows the cells
+//! until they fit. A query box visits its cells row by row; a row of
+//! consecutive x cells is one contiguous run of the sorted order, found in
+//! O(1). No heap.
 
 use crate::math::{Aabb, Vec3, is_finite3};
 
-/// Largest number of cells along one axis (keys must fit in `u32`).
-const MAX_DIM: u32 = 1024;
-
-/// A sorted grid of indexed positions over caller-owned entry storage.
+/// A cell-sorted grid of indexed positions over caller-owned storage.
 #[derive(Debug)]
 pub struct SortedGrid<'a> {
     origin: Vec3,
+    cell: f32,
     inv_cell: f32,
     dims: [u32; 3],
     storage: &'a mut [(u32, u32)],
     len: usize,
+    cells: usize,
     bounds: Aabb,
 }
 
 impl<'a> SortedGrid<'a> {
-    /// An empty grid whose capacity is `storage.len()` entries.
+    /// An empty grid whose capacity is `storage.len()` items.
     pub fn new(storage: &'a mut [(u32, u32)]) -> Self {
         SortedGrid {
             origin: Vec3::new(0.0, 0.0, 0.0),
+            cell: 1.0,
             inv_cell: 1.0,
             dims: [1, 1, 1],
             storage,
             len: 0,
+            cells: 0,
             bounds: Aabb::EMPTY,
         }
     }
 
-    /// Capacity in entries.
+    /// Capacity in items.
     pub fn capacity(&self) -> usize {
         self.storage.len()
     }
 
-    fn entries(&self) -> &[(u32, u32)] {
-        &self.storage[..self.len]
-    }
-
     /// Rebuilds the grid over `positions` (index = position in the iterator)
-    /// with cells of `cell` metres. Non-finite positions are skipped. Returns
-    /// the number of positions that did not fit (capacity), 0 normally.
+    /// with cells of `cell` metres (or larger, see the module doc). Non-finite
+    /// positions are skipped; past the capacity, positions are dropped. Returns
+    /// the number of finite positions dropped, 0 normally.
     pub fn rebuild(&mut self, positions: impl Iterator<Item = Vec3> + Clone, cell: f32) -> usize {
         self.len = 0;
+        self.cells = 0;
+        self.bounds = Aabb::EMPTY;
+        let cap = self.storage.len().min(u32::MAX as usize);
+        let kept = || {
+            positions
+                .clone()
+                .enumerate()
+                .filter(|(_, p)| is_finite3(p))
+                .take(cap)
+        };
         let mut b = Aabb::EMPTY;
-        for p in positions.clone() {
-            if is_finite3(&p) {
-                b.extend(&p);
-            }
+        let mut n = 0;
+        for (_, p) in kept() {
+            b.extend(&p);
+            n += 1;
+        }
+        let dropped = positions.clone().filter(is_finite3).count() - n;
+        if n == 0 {
+            return dropped;
         }
         self.bounds = b;
-        if b.is_empty() {
-            return 0;
-        }
         let mut cell = if cell.is_finite() && cell > 1e-4 {
             cell
         } else {
             0.01
         };
         let ext = b.max - b.min;
-        let m = ext.x.max(ext.y).max(ext.z);
-        if m / cell > (MAX_DIM - 2) as f32 {
-            cell = m / (MAX_DIM - 2) as f32;
-        }
+        // Grow the cells until the dense table fits in the storage.
+        let dims = if !is_finite3(&ext) {
+            cell = f32::MAX;
+            [1, 1, 1]
+        } else {
+            loop {
+                let d = |e: f32| ((e / cell) as u64).min(1 << 20) + 1;
+                let dims = [d(ext.x), d(ext.y), d(ext.z)];
+                if dims[0] * dims[1] * dims[2] <= n as u64 {
+                    break dims;
+                }
+                cell *= 1.25;
+            }
+        };
+        self.cell = cell;
         self.inv_cell = 1.0 / cell;
         self.origin = b.min;
-        self.dims = [
-            (ext.x * self.inv_cell) as u32 + 1,
-            (ext.y * self.inv_cell) as u32 + 1,
-            (ext.z * self.inv_cell) as u32 + 1,
-        ];
-        let mut dropped = 0;
-        for (i, p) in positions.enumerate() {
-            if !is_finite3(&p) {
-                continue;
-            }
-            let c = self.cell_of(&p);
-            let key = self.key(c[0] as u32, c[1] as u32, c[2] as u32);
-            match self.storage.get_mut(self.len) {
-                Some(slot) => {
-                    *slot = (key, i as u32);
-                    self.len += 1;
-                }
-                None => dropped += 1,
-            }
+        self.dims = [dims[0] as u32, dims[1] as u32, dims[2] as u32];
+        let cells = (dims[0] * dims[1] * dims[2]) as usize;
+        self.cells = cells;
+        // Counting sort: counts, exclusive prefix sums, placement.
+        for s in self.storage[..cells].iter_mut() {
+            s.0 = 0;
         }
-        self.storage[..self.len].sort_unstable();
+        for (_, p) in kept() {
+            let k = self.key_of(&p);
+            self.storage[k].0 += 1;
+        }
+        let mut run = 0u32;
+        for s in self.storage[..cells].iter_mut() {
+            let c = s.0;
+            s.0 = run;
+            run += c;
+        }
+        for (i, p) in kept() {
+            let k = self.key_of(&p);
+            let at = self.storage[k].0 as usize;
+            self.storage[at].1 = i as u32;
+            self.storage[k].0 += 1;
+        }
+        self.len = n;
         dropped
     }
 
-    /// Number of entries.
+    /// Number of items.
     pub fn len(&self) -> usize {
         self.len
     }
@@ -106,27 +135,82 @@ impl<'a> SortedGrid<'a> {
         self.len == 0
     }
 
-    /// Bounding box of the entries.
+    /// Bounding box of the items.
     pub fn bounds(&self) -> Aabb {
         self.bounds
     }
 
-    fn cell_of(&self, p: &Vec3) -> [i64; 3] {
+    /// Index of the `i`-th item in cell order (`None` past the end).
+    pub fn sorted_index(&self, i: usize) -> Option<u32> {
+        if i < self.len {
+            self.storage.get(i).map(|s| s.1)
+        } else {
+            None
+        }
+    }
+
+    /// Reorders `items` (the positions the grid was built from, by index)
+    /// into cell order, so that afterwards the runs of
+    /// [`SortedGrid::for_each_run_in`] index `items` directly; the stored order
+    /// becomes the identity. Returns false, changing nothing, when `items` does
+    /// not have one entry per grid item.
+    pub fn reorder<T: Copy>(&mut self, items: &mut [T]) -> bool {
+        let n = self.len;
+        if items.len() != n {
+            return false;
+        }
+        let order = &mut self.storage[..n];
+        // The stored order is a permutation of 0..n by construction; check it
+        // anyway so that a broken invariant cannot scramble or panic.
+        if order.iter().any(|o| o.1 as usize >= n) {
+            return false;
+        }
+        // Follow each cycle of the permutation, marking placed slots.
+        for i in 0..n {
+            if order[i].1 as usize == i {
+                continue;
+            }
+            let first = items[i];
+            let mut j = i;
+            for _ in 0..n {
+                let k = order[j].1 as usize;
+                order[j].1 = j as u32;
+                if k == i {
+                    items[j] = first;
+                    break;
+                }
+                items[j] = items[k];
+                j = k;
+            }
+        }
+        true
+    }
+
+    /// Cell coordinates of `p`, clamped to the grid (NaN maps to cell 0).
+    fn cell_of(&self, p: &Vec3) -> [u32; 3] {
         let l = (p - self.origin) * self.inv_cell;
+        // `as u32` saturates: negative and NaN give 0.
         [
-            (libm::floorf(l.x) as i64).clamp(0, self.dims[0] as i64 - 1),
-            (libm::floorf(l.y) as i64).clamp(0, self.dims[1] as i64 - 1),
-            (libm::floorf(l.z) as i64).clamp(0, self.dims[2] as i64 - 1),
+            (l.x as u32).min(self.dims[0] - 1),
+            (l.y as u32).min(self.dims[1] - 1),
+            (l.z as u32).min(self.dims[2] - 1),
         ]
     }
 
-    fn key(&self, x: u32, y: u32, z: u32) -> u32 {
-        (z * self.dims[1] + y) * self.dims[0] + x
+    fn key(&self, x: u32, y: u32, z: u32) -> usize {
+        ((z * self.dims[1] + y) * self.dims[0] + x) as usize
     }
 
-    /// Calls `f(index)` for every entry whose cell overlaps `query` (a superset
-    /// of the entries inside it; callers test exactly).
-    pub fn for_each_in(&self, query: &Aabb, mut f: impl FnMut(u32)) {
+    fn key_of(&self, p: &Vec3) -> usize {
+        let c = self.cell_of(p);
+        self.key(c[0], c[1], c[2])
+    }
+
+    /// Calls `f(start, end)` for each run `[start, end)` of the cell order
+    /// covering the cells that overlap `query` (a superset of the items inside
+    /// it; callers test exactly). Runs are visited z-major, then y, each
+    /// ascending.
+    pub fn for_each_run_in(&self, query: &Aabb, mut f: impl FnMut(usize, usize)) {
         if self.len == 0 || query.is_empty() {
             return;
         }
@@ -145,20 +229,81 @@ impl<'a> SortedGrid<'a> {
         }
         let lo = self.cell_of(&query.min);
         let hi = self.cell_of(&query.max);
+        let table = &self.storage[..self.cells];
         for z in lo[2]..=hi[2] {
             for y in lo[1]..=hi[1] {
-                let k0 = self.key(lo[0] as u32, y as u32, z as u32);
-                let k1 = self.key(hi[0] as u32, y as u32, z as u32);
-                let entries = self.entries();
-                let start = entries.partition_point(|e| e.0 < k0);
-                for e in &entries[start..] {
-                    if e.0 > k1 {
-                        break;
-                    }
-                    f(e.1);
+                let k0 = self.key(lo[0], y, z);
+                let k1 = self.key(hi[0], y, z);
+                let start = if k0 == 0 { 0 } else { table[k0 - 1].0 as usize };
+                let end = table[k1].0 as usize;
+                if start < end {
+                    f(start, end);
                 }
             }
         }
+    }
+
+    /// Like [`SortedGrid::for_each_run_in`] for the ball of radius `r` about
+    /// `c`: rows whose cells miss the ball are skipped and each row is trimmed
+    /// to the cells its chord through the ball crosses (a superset of the
+    /// items inside the ball, much smaller than its bounding box's).
+    pub fn for_each_run_in_ball(&self, c: &Vec3, r: f32, mut f: impl FnMut(usize, usize)) {
+        if self.len == 0 || !is_finite3(c) || !(r >= 0.0) || !r.is_finite() {
+            return;
+        }
+        let d = Vec3::new(r, r, r);
+        let b = &self.bounds;
+        let (qmin, qmax) = (c - d, c + d);
+        if qmin.x > b.max.x
+            || qmin.y > b.max.y
+            || qmin.z > b.max.z
+            || qmax.x < b.min.x
+            || qmax.y < b.min.y
+            || qmax.z < b.min.z
+        {
+            return;
+        }
+        let lo = self.cell_of(&qmin);
+        let hi = self.cell_of(&qmax);
+        // A hair of slack for items rounded into a neighbouring cell.
+        let r2 = r * r * (1.0 + 1e-4) + 1e-12;
+        let gap = |v: f32, lo: f32, cell: f32| (lo - v).max(v - (lo + cell)).max(0.0);
+        let table = &self.storage[..self.cells];
+        for z in lo[2]..=hi[2] {
+            let dz = gap(c.z, self.origin.z + z as f32 * self.cell, self.cell);
+            let rz = r2 - dz * dz;
+            if rz < 0.0 {
+                continue;
+            }
+            for y in lo[1]..=hi[1] {
+                let dy = gap(c.y, self.origin.y + y as f32 * self.cell, self.cell);
+                let ry = rz - dy * dy;
+                if ry < 0.0 {
+                    continue;
+                }
+                let h = libm::sqrtf(ry);
+                let x0 = self.cell_of(&Vec3::new(c.x - h, 0.0, 0.0))[0].max(lo[0]);
+                let x1 = self.cell_of(&Vec3::new(c.x + h, 0.0, 0.0))[0].min(hi[0]);
+                let k0 = self.key(x0, y, z);
+                let k1 = self.key(x1, y, z);
+                let start = if k0 == 0 { 0 } else { table[k0 - 1].0 as usize };
+                let end = table[k1].0 as usize;
+                if start < end {
+                    f(start, end);
+                }
+            }
+        }
+    }
+
+    /// Calls `f(index)` for every item whose cell overlaps `query` (a superset
+    /// of the items inside it; callers test exactly).
+    pub fn for_each_in(&self, query: &Aabb, mut f: impl FnMut(u32)) {
+        let order = &self.storage[..self.len];
+        self.for_each_run_in(query, |s, e| {
+            for o in &order[s..e] {
+                f(o.1);
+            }
+        });
     }
 }
 
@@ -178,28 +323,142 @@ mod tests {
                 )
             })
             .collect();
+        for cell in [0.013, 0.004, 0.1] {
+            let mut store = [(0u32, 0u32); 2000];
+            let mut g = SortedGrid::new(&mut store);
+            assert_eq!(g.rebuild(pts.iter().copied(), cell), 0);
+            // Every index appears exactly once in the cell order.
+            let mut seen = [false; 2000];
+            for i in 0..2000 {
+                let j = g.sorted_index(i).unwrap() as usize;
+                assert!(!seen[j]);
+                seen[j] = true;
+            }
+            assert_eq!(g.sorted_index(2000), None);
+            for _ in 0..50 {
+                let c = Vec3::new(
+                    rng.uniform(-0.12, 0.12),
+                    rng.uniform(-0.12, 0.12),
+                    rng.uniform(-0.02, 0.22),
+                );
+                let q = Aabb::from_corners(c, c + Vec3::new(0.03, 0.05, 0.02));
+                let mut found = 0;
+                let mut visits = 0;
+                g.for_each_in(&q, |i| {
+                    visits += 1;
+                    if q.contains(&pts[i as usize]) {
+                        found += 1;
+                    }
+                });
+                let want = pts.iter().filter(|p| q.contains(p)).count();
+                assert_eq!(found, want);
+                assert!(visits <= 2000);
+            }
+        }
+        // Ball queries find every point inside the ball, visiting fewer.
         let mut store = [(0u32, 0u32); 2000];
         let mut g = SortedGrid::new(&mut store);
-        assert_eq!(g.rebuild(pts.iter().copied(), 0.013), 0);
-        for _ in 0..50 {
+        g.rebuild(pts.iter().copied(), 0.01);
+        let mut order = [0usize; 2000];
+        for (i, o) in order.iter_mut().enumerate() {
+            *o = g.sorted_index(i).unwrap() as usize;
+        }
+        let (mut visits_ball, mut visits_box) = (0, 0);
+        for _ in 0..200 {
             let c = Vec3::new(
                 rng.uniform(-0.12, 0.12),
                 rng.uniform(-0.12, 0.12),
                 rng.uniform(-0.02, 0.22),
             );
-            let q = Aabb::from_corners(c, c + Vec3::new(0.03, 0.05, 0.02));
+            let r = rng.uniform(0.0, 0.04);
             let mut found = 0;
-            g.for_each_in(&q, |i| {
-                if q.contains(&pts[i as usize]) {
-                    found += 1;
+            g.for_each_run_in_ball(&c, r, |s, e| {
+                for &i in &order[s..e] {
+                    visits_ball += 1;
+                    found += ((pts[i] - c).norm() <= r) as usize;
                 }
             });
-            let want = pts.iter().filter(|p| q.contains(p)).count();
+            let want = pts.iter().filter(|p| (*p - c).norm() <= r).count();
             assert_eq!(found, want);
+            let d = Vec3::new(r, r, r);
+            g.for_each_in(&Aabb::from_corners(c - d, c + d), |_| visits_box += 1);
         }
+        assert!(
+            visits_ball * 4 < visits_box * 3,
+            "{visits_ball} {visits_box}"
+        );
         let mut store10 = [(0u32, 0u32); 10];
         let mut small = SortedGrid::new(&mut store10);
         assert_eq!(small.rebuild(pts.iter().copied(), 0.01), 1990);
         assert_eq!(small.len(), 10);
+        // The ten kept points are the first ten, all found by a covering query.
+        let mut found = [false; 10];
+        small.for_each_in(
+            &Aabb::from_corners(Vec3::new(-1.0, -1.0, -1.0), Vec3::new(1.0, 1.0, 1.0)),
+            |i| found[i as usize] = true,
+        );
+        assert!(found.iter().all(|&f| f));
+    }
+
+    #[test]
+    fn cells_run_in_order_and_skip_non_finite() {
+        // Points on a line along x, one per 1 cm, with NaNs between.
+        let pts: [Vec3; 21] = core::array::from_fn(|i| {
+            if i % 2 == 1 {
+                Vec3::new(f32::NAN, 0.0, 0.0)
+            } else {
+                // Cell k holds x in [0.01 k, 0.01 (k + 1)); the grid starts
+                // at the smallest x, 0.
+                let k = 10 - i / 2;
+                let x = if k == 0 { 0.0 } else { 0.01 * k as f32 + 0.005 };
+                Vec3::new(x, 0.0, 0.0)
+            }
+        });
+        let mut store = [(0u32, 0u32); 21];
+        let mut g = SortedGrid::new(&mut store);
+        assert_eq!(g.rebuild(pts.iter().copied(), 0.01), 0);
+        assert_eq!(g.len(), 11);
+        // Cell order is ascending x: the last point (smallest x) comes first.
+        assert_eq!(g.sorted_index(0), Some(20));
+        assert_eq!(g.sorted_index(10), Some(0));
+        let mut runs = 0;
+        g.for_each_run_in(
+            &Aabb::from_corners(Vec3::new(0.021, -0.1, -0.1), Vec3::new(0.049, 0.1, 0.1)),
+            |s, e| {
+                runs += 1;
+                assert_eq!((s, e), (2, 5));
+            },
+        );
+        assert_eq!(runs, 1);
+        // With NaNs skipped the indices are not 0..len: no reordering.
+        let mut eleven = [0.0f32; 11];
+        assert!(!g.reorder(&mut eleven));
+        // Reordering items by the cell order sorts them by x here.
+        let finite: [Vec3; 11] = core::array::from_fn(|i| pts[2 * i]);
+        let mut store11 = [(0u32, 0u32); 11];
+        let mut g11 = SortedGrid::new(&mut store11);
+        assert_eq!(g11.rebuild(finite.iter().copied(), 0.01), 0);
+        let mut xs: [f32; 11] = core::array::from_fn(|i| finite[i].x);
+        let mut wrong = [0.0f32; 3];
+        assert!(!g11.reorder(&mut wrong));
+        assert!(g11.reorder(&mut xs));
+        assert!(xs.windows(2).all(|w| w[0] < w[1]), "{xs:?}");
+        assert_eq!(g11.sorted_index(0), Some(0));
+        assert_eq!(g11.sorted_index(10), Some(10));
+        let nan = Aabb {
+            min: Vec3::new(f32::NAN, 0.0, 0.0),
+            max: Vec3::new(0.1, 0.1, 0.1),
+        };
+        g.for_each_in(&nan, |_| panic!("NaN query visits nothing"));
+        g.for_each_run_in_ball(&Vec3::new(0.0, f32::NAN, 0.0), 0.1, |_, _| {
+            panic!("NaN centre visits nothing")
+        });
+        g.for_each_run_in_ball(&Vec3::zeros(), f32::NAN, |_, _| {
+            panic!("NaN radius visits nothing")
+        });
+        let mut empty: [(u32, u32); 0] = [];
+        let mut e = SortedGrid::new(&mut empty);
+        assert_eq!(e.rebuild(pts.iter().copied(), 0.01), 11);
+        assert!(e.is_empty());
     }
 }

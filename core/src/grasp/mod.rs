@@ -12,6 +12,7 @@
 //! - [`contacts`]: the chosen grasp's contacts C, τ and F_τ
 //!   ([`Planner::describe`]).
 //! - [`grid`]: the fixed-capacity spatial grid the planner queries.
+//! - [`fastexp`]: the fast `exp` of the kernel sums.
 //! - [`synthetic`]: analytic surface clouds (box, cylinder, sphere) for
 //!   demonstrations and tests.
 //!
@@ -27,6 +28,7 @@
 
 pub mod contacts;
 pub mod demo;
+pub mod fastexp;
 pub mod grid;
 pub mod model;
 pub mod planner;

@@ -240,6 +240,8 @@ impl<'a> PlannerWorkspace<'a> {
 pub struct PlanStats {
     /// Ranked candidates written to the output.
     pub candidates: usize,
+    /// … of which valid (all of them unless invalid ones are ranked too).
+    pub valid: usize,
     /// Candidates run through stage one.
     pub stage1: usize,
     /// Candidates run through stage two.
@@ -254,6 +256,9 @@ pub struct PlanStats {
     pub rejected_touch: usize,
     /// Energy evaluations.
     pub evaluations: usize,
+    /// Annealing moves accepted (the others were rejected, most of them
+    /// before every expert was evaluated).
+    pub accepted: usize,
 }
 
 /// The grasp planner: the hand model and the parameters.
@@ -428,6 +433,7 @@ impl Planner {
         let n = kept.min(out.len());
         out[..n].copy_from_slice(&ranked[..n]);
         stats.candidates = n;
+        stats.valid = n;
         Ok(stats)
     }
 
@@ -505,34 +511,81 @@ impl Planner {
         q: &HandConfig,
         collisions: bool,
     ) -> Energy {
+        self.energy_above(model, ws, cloud, pose, q, collisions, f32::NEG_INFINITY)
+            .unwrap_or_default()
+    }
+
+    /// The experts at a hand state, or `None` as soon as the total is certain
+    /// to fall below `threshold` (early rejection of an annealing move: every
+    /// contact term is at most `ln(1 + floor)` and the table and collision
+    /// terms only subtract, so a partial sum plus the bound on the terms still
+    /// to come that is below the threshold decides the move without them).
+    #[allow(clippy::too_many_arguments)]
+    fn energy_above<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+        collisions: bool,
+        threshold: f32,
+    ) -> Option<Energy> {
+        let sc = self.cfg.sigma_config;
+        let config = -model.config.min_distance2(q) / (2.0 * sc * sc);
         let links = self.hand.link_poses(q);
+        let boxes = self.boxes_from_links(pose, &links);
+        let table = self.table_hits(&boxes);
+        let base = config - self.cfg.table_weight * table as f32;
+        // Upper bound of one contact term ln(Q + floor), Q ≤ 1 (with slack for
+        // rounding).
+        let term_max = libm::logf(1.0 + self.cfg.density_floor) + 1e-4;
+        let mut remaining = model.involved.iter().filter(|&&b| b).count() as f32;
         let mut contact = 0.0;
         for l in 0..LINKS {
             if model.involved[l] {
+                if base + contact + remaining * term_max < threshold {
+                    return None;
+                }
                 let w = pose * links[l];
                 let d = ws.query[l].density(&w, &self.cfg.query);
                 contact += libm::logf(d + self.cfg.density_floor);
+                remaining -= 1.0;
             }
         }
-        let sc = self.cfg.sigma_config;
-        let config = -model.config.min_distance2(q) / (2.0 * sc * sc);
-        let boxes = self.boxes_from_links(pose, &links);
-        let table = self.table_hits(&boxes);
+        if base + contact < threshold {
+            return None;
+        }
         let penetrations = if collisions {
-            self.penetrations(ws, cloud, &boxes, u16::MAX)
+            // Only as many points as can still keep the move above the
+            // threshold are worth counting.
+            let slack = (base + contact - threshold) / self.cfg.collision_weight.max(1e-9);
+            let cap = if slack.is_finite() && slack < u16::MAX as f32 {
+                slack as u16 + 1
+            } else {
+                u16::MAX
+            };
+            let n = self.penetrations(ws, cloud, &boxes, cap);
+            if n >= cap && cap < u16::MAX {
+                return None;
+            }
+            n
         } else {
             0
         };
         let total = contact + config
             - self.cfg.table_weight * table as f32
             - self.cfg.collision_weight * penetrations as f32;
-        Energy {
+        if total < threshold {
+            return None;
+        }
+        Some(Energy {
             total,
             contact,
             config,
             penetrations,
             table,
-        }
+        })
     }
 
     fn boxes_from_links(
@@ -728,11 +781,13 @@ impl Planner {
             if !is_finite3(&cand_pose.translation.vector) {
                 continue;
             }
-            let ce = self.energy(model, ws, cloud, &cand_pose, &cq, collisions);
+            // Metropolis: accept when ce ≥ e + T ln u, u uniform in (0, 1].
+            let u = 1.0 - rng.next_f32();
+            let threshold = e.total + temp * libm::logf(u);
+            let ce = self.energy_above(model, ws, cloud, &cand_pose, &cq, collisions, threshold);
             stats.evaluations += 1;
-            let accept =
-                ce.total >= e.total || rng.next_f32() < libm::expf((ce.total - e.total) / temp);
-            if accept {
+            if let Some(ce) = ce {
+                stats.accepted += 1;
                 pose = cand_pose;
                 q = cq;
                 e = ce;

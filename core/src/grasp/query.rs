@@ -18,11 +18,20 @@
 //! Kopicki's assumption that a surface seen from one side may be grasped from
 //! both, which is what makes looking at the back worthwhile (the paper, §III).
 
+use super::fastexp;
 use super::grid::SortedGrid;
 use super::model::{ContactModel, point_frame};
-use crate::math::{Aabb, Pose, Rot3, Vec3};
+use crate::math::{Pose, Rot3, Vec3};
 use crate::rng::Prng;
 use crate::surface::SurfacePoint;
+
+/// Kernels farther than this many σ_p from a link contribute nothing.
+const RADIUS_SIGMAS: f32 = 2.5;
+/// Grid cell size as a fraction of that radius.
+const CELL_PER_RADIUS: f32 = 0.5;
+/// Kernel terms with a smaller exponent are left out of the density
+/// (e⁻¹⁰ ≈ 4.5·10⁻⁵ of the kernel's weight).
+pub const NEGLIGIBLE_EXPONENT: f32 = -10.0;
 
 /// One kernel of a query density.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -139,6 +148,8 @@ impl<'a> QueryDensity<'a> {
         }
         let inv2s2 = 1.0 / (2.0 * cfg.sigma_curvature * cfg.sigma_curvature).max(1e-9);
         let mut total = 0.0f32;
+        // Curvature-match weights of the model's kernels for one sample.
+        let mut wk = [0.0f32; K];
         for _ in 0..n {
             let s = &cloud[rng.below(cloud.len() as u32) as usize];
             let flip = cfg.both_sides && rng.next_u32() & 1 == 1;
@@ -158,18 +169,18 @@ impl<'a> QueryDensity<'a> {
             }
             // Curvature-matched kernel choice.
             let mut wsum = 0.0f32;
-            for k in &model.kernels {
+            for (k, w) in model.kernels.iter().zip(wk.iter_mut()) {
                 let d = (k.k1 - k1) * (k.k1 - k1) + (k.k2 - k2) * (k.k2 - k2);
-                wsum += k.weight * libm::expf(-d * inv2s2);
+                *w = k.weight * fastexp::exp(-d * inv2s2);
+                wsum += *w;
             }
             if !(wsum > 1e-12) {
                 continue;
             }
             let mut pick = rng.next_f32() * wsum;
             let mut chosen = &model.kernels[model.kernels.len() - 1];
-            for k in &model.kernels {
-                let d = (k.k1 - k1) * (k.k1 - k1) + (k.k2 - k2) * (k.k2 - k2);
-                pick -= k.weight * libm::expf(-d * inv2s2);
+            for (k, w) in model.kernels.iter().zip(wk.iter()) {
+                pick -= *w;
                 if pick <= 0.0 {
                     chosen = k;
                     break;
@@ -188,6 +199,9 @@ impl<'a> QueryDensity<'a> {
                 Rot3::from_axis_angle(&Vec3::z_axis(), angle),
             );
             let pose = frame * spin * chosen.point_from_link;
+            if !crate::math::pose_is_finite(&pose) {
+                continue;
+            }
             let Some(slot) = self.kernels.get_mut(self.len) else {
                 break;
             };
@@ -203,14 +217,25 @@ impl<'a> QueryDensity<'a> {
         if !(total > 0.0) {
             self.len = 0;
         }
-        let inv = if total > 0.0 { 1.0 / total } else { 0.0 };
-        for k in self.kernels[..self.len].iter_mut() {
-            k.weight *= inv;
-            k.cum *= inv;
-        }
-        let cell = 5.0 * cfg.sigma_pos;
-        let kernels = &self.kernels[..self.len];
+        // Bucket the kernels by cell and store them in cell order, so that a
+        // density evaluation reads contiguous runs.
+        let cell = CELL_PER_RADIUS * RADIUS_SIGMAS * cfg.sigma_pos;
+        let kernels = &mut self.kernels[..self.len];
         self.grid.rebuild(kernels.iter().map(|k| k.pos), cell);
+        if !self.grid.reorder(kernels) {
+            // Cannot happen (finite kernels, storage as large as the kernels);
+            // an empty density is the safe answer.
+            self.len = 0;
+            self.grid.rebuild(core::iter::empty(), 1.0);
+            return 0;
+        }
+        let inv = if total > 0.0 { 1.0 / total } else { 0.0 };
+        let mut cum = 0.0f32;
+        for k in kernels.iter_mut() {
+            k.weight *= inv;
+            cum += k.weight;
+            k.cum = cum;
+        }
         self.len
     }
 
@@ -226,31 +251,33 @@ impl<'a> QueryDensity<'a> {
     }
 
     /// Q_L at a link pose: `Σ_j w_j exp(−|x − x_j|²/2σ_p²) exp(κ(|⟨q, q_j⟩| − 1))`
-    /// over kernels within 2.5σ_p (in [0, 1]).
+    /// over kernels within 2.5σ_p (in [0, 1]); terms whose exponent is below
+    /// [`NEGLIGIBLE_EXPONENT`] (relative weight < 5·10⁻⁵) are skipped.
     pub fn density(&self, pose: &Pose, cfg: &QueryConfig) -> f32 {
         let x = pose.translation.vector;
         let q = pose.rotation.coords;
-        let r = 2.5 * cfg.sigma_pos;
+        let r = RADIUS_SIGMAS * cfg.sigma_pos;
         let r2 = r * r;
         let inv2s2 = 1.0 / (2.0 * cfg.sigma_pos * cfg.sigma_pos);
+        let kappa = cfg.kappa;
         let mut sum = 0.0f32;
         let ks = self.kernels();
-        let d = Vec3::new(r, r, r);
-        self.grid.for_each_in(
-            &Aabb {
-                min: x - d,
-                max: x + d,
-            },
-            |i| {
-                if let Some(k) = ks.get(i as usize) {
-                    let d2 = (k.pos - x).norm_squared();
-                    if d2 < r2 {
-                        let dot = q.dot(&k.rot.coords).abs();
-                        sum += k.weight * libm::expf(-d2 * inv2s2 + cfg.kappa * (dot - 1.0));
+        self.grid.for_each_run_in_ball(&x, r, |s, e| {
+            for k in ks.get(s..e).unwrap_or(&[]) {
+                let dx = k.pos.x - x.x;
+                let dy = k.pos.y - x.y;
+                let dz = k.pos.z - x.z;
+                let d2 = dx * dx + dy * dy + dz * dz;
+                if d2 < r2 {
+                    let c = &k.rot.coords;
+                    let dot = (q.x * c.x + q.y * c.y + q.z * c.z + q.w * c.w).abs();
+                    let ex = kappa * (dot - 1.0) - d2 * inv2s2;
+                    if ex > NEGLIGIBLE_EXPONENT {
+                        sum += k.weight * fastexp::exp(ex);
                     }
                 }
-            },
-        );
+            }
+        });
         sum
     }
 }

@@ -21,12 +21,28 @@ pub struct GraspBench {
     pub stage1: usize,
     /// Energy evaluations.
     pub evaluations: usize,
-    /// Median planning time over the runs, ms.
+    /// Median planning time over the runs (wall clock), ms.
     pub plan_ms: f64,
+    /// Median CPU time of the planning thread over the runs, ms (what a loaded
+    /// shared machine disturbs least; equals the wall time on an idle one).
+    pub cpu_ms: f64,
+    /// Candidates ranked valid (no penetration, table or touch failure).
+    pub valid: usize,
     /// Fastest run, ms.
     pub min_ms: f64,
     /// Runs.
     pub runs: usize,
+    /// The planner's statistics of the last run.
+    pub stats: gazegrasp_core::grasp::PlanStats,
+}
+
+/// CPU time of the calling thread so far, ms (`/proc/thread-self/schedstat`,
+/// nanoseconds on the CPU); 0 where unavailable.
+pub fn thread_cpu_ms() -> f64 {
+    std::fs::read_to_string("/proc/thread-self/schedstat")
+        .ok()
+        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
+        .map_or(0.0, |ns| ns * 1e-6)
 }
 
 /// The benchmark cloud: a 100 × 60 × 150 mm box on the table, ≈ 20 000 points.
@@ -53,16 +69,20 @@ pub fn measure(runs: usize) -> anyhow::Result<Vec<GraspBench>> {
         let m = builtin_model(t).map_err(anyhow::Error::msg)?;
         let mut bufs = PlannerBuffers::new(cloud.len(), planner.cfg.query_samples, 3000);
         let mut times = Vec::new();
+        let mut cpu = Vec::new();
         let mut last = None;
         for r in 0..runs.max(1) {
             let mut ws = bufs.workspace();
             let mut cands = vec![Candidate::ZERO; 300];
+            let c0 = thread_cpu_ms();
             let t0 = Instant::now();
             let s = planner.plan(&m, &cloud, &mut ws, &mut cands, &mut Prng::new(r as u64))?;
             times.push(t0.elapsed().as_secs_f64() * 1e3);
+            cpu.push(thread_cpu_ms() - c0);
             last = Some(s);
         }
         times.sort_by(f64::total_cmp);
+        cpu.sort_by(f64::total_cmp);
         let s = last.unwrap_or_default();
         out.push(GraspBench {
             grasp_type: t.name(),
@@ -71,6 +91,9 @@ pub fn measure(runs: usize) -> anyhow::Result<Vec<GraspBench>> {
             stage1: s.stage1,
             evaluations: s.evaluations,
             plan_ms: times[times.len() / 2],
+            cpu_ms: cpu[cpu.len() / 2],
+            valid: s.valid,
+            stats: s,
             min_ms: times[0],
             runs: times.len(),
         });
@@ -86,15 +109,22 @@ pub fn run(runs: usize, json: bool) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(r)?);
         } else {
             println!(
-                "grasp planning ({}): {} points, {} ranked candidates ({} in stage one, {} evaluations): median {:.1} ms, min {:.1} ms over {} runs (target < 1000 ms)",
+                "grasp planning ({}): {} points, {} ranked candidates ({} valid; {} in stage one, {} evaluations): median {:.1} ms wall, {:.1} ms CPU, min {:.1} ms wall over {} runs (target < 1000 ms)",
                 r.grasp_type,
                 r.cloud_points,
                 r.candidates,
+                r.valid,
                 r.stage1,
                 r.evaluations,
                 r.plan_ms,
+                r.cpu_ms,
                 r.min_ms,
                 r.runs
+            );
+            let s = &r.stats;
+            println!(
+                "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {})",
+                s.stage2, s.rejected, s.rejected_penetration, s.rejected_table, s.rejected_touch
             );
         }
     }
