@@ -39,6 +39,9 @@ pub struct ScanArgs {
     /// draws no random numbers); recorded in camera.json.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    /// Decimate the image by this factor (2 = the Carmine's 320×240 mode).
+    #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u16).range(1..=64))]
+    pub decimate: u16,
     /// View of Ξ to render, for simulated scenes (default 0, head(Ξ)).
     #[arg(long)]
     pub view: Option<usize>,
@@ -116,7 +119,7 @@ impl CameraJson {
                 p1: d.p1,
                 p2: d.p2,
             },
-            depth_unit_m: f64::from(DEPTH_UNIT_M),
+            depth_unit_m: 1e-4,
             world_from_camera: rows,
             scene: None,
             seed: None,
@@ -206,7 +209,7 @@ impl ScanDir {
         let pose = camera
             .pose()
             .with_context(|| format!("in {}", cam_path.display()))?;
-        if (camera.depth_unit_m - f64::from(DEPTH_UNIT_M)).abs() > 1e-12 {
+        if !((camera.depth_unit_m - 1e-4).abs() < 1e-10) {
             bail!(
                 "{}: depth_unit_m is {}, only {} (100 µm) is supported",
                 cam_path.display(),
@@ -317,10 +320,14 @@ pub fn run(a: &ScanArgs) -> Result<()> {
             );
         }
         let (k, pose) = AnalyticScene::box_on_table_view();
+        let k = k.decimated(a.decimate);
         let mut depth = vec![0u16; k.pixel_count()];
         scene.render(&k, &pose, &mut depth);
         (k, pose, depth)
     } else {
+        if a.decimate != 1 {
+            bail!("--decimate applies to the analytic scenes only");
+        }
         crate::cmd::scenes::render_sim_scan(
             &a.scene,
             a.view.unwrap_or(0),
