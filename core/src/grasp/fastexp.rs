@@ -35,9 +35,24 @@ pub fn exp(x: f32) -> f32 {
     // exact), so large |x| keep their precision.
     let f = ((x - n * LN2_HI) - n * LN2_LO) * core::f32::consts::LOG2_E;
     let p = 1.0
-        + f * (0.693_146_88
+        + f * (0.693_146_9
             + f * (0.240_222_38 + f * (0.055_508_93 + f * (0.009_671_698 + f * 0.001_321_867_2))));
     // n ∈ [−126, 127]: a normal power of two.
+    let bits = ((n as i32 + 127) as u32) << 23;
+    p * f32::from_bits(bits)
+}
+
+/// [`exp`] without branches, for lane loops: the argument is clamped to
+/// [−87, 88] first (NaN to −87), then the same arithmetic, so for x in that
+/// range the result is [`exp`]'s bit for bit.
+#[inline(always)]
+pub fn exp_lane(x: f32) -> f32 {
+    let x = x.max(-87.0).min(88.0);
+    let n = (x * core::f32::consts::LOG2_E + ROUND) - ROUND;
+    let f = ((x - n * LN2_HI) - n * LN2_LO) * core::f32::consts::LOG2_E;
+    let p = 1.0
+        + f * (0.693_146_9
+            + f * (0.240_222_38 + f * (0.055_508_93 + f * (0.009_671_698 + f * 0.001_321_867_2))));
     let bits = ((n as i32 + 127) as u32) << 23;
     p * f32::from_bits(bits)
 }
@@ -58,6 +73,14 @@ mod tests {
             x += 0.001_37;
         }
         assert!(worst < 3e-7, "{worst}");
+        // The lane version agrees bit for bit inside its range and clamps.
+        let mut x = -87.0f32;
+        while x < 88.0 {
+            assert_eq!(exp_lane(x).to_bits(), exp(x).to_bits(), "{x}");
+            x += 0.0731;
+        }
+        assert_eq!(exp_lane(-1e9), exp(-87.0));
+        assert_eq!(exp_lane(f32::NAN), exp(-87.0));
         assert_eq!(exp(0.0), 1.0);
         assert_eq!(exp(-100.0), 0.0);
         assert_eq!(exp(f32::NEG_INFINITY), 0.0);

@@ -26,6 +26,32 @@ pub struct SortedGrid<'a> {
     len: usize,
     cells: usize,
     bounds: Aabb,
+    reordered: bool,
+}
+
+/// Items addressed by index that [`SortedGrid::reorder`] can permute in place.
+pub trait Permute {
+    /// One item, moved by value.
+    type Item: Copy;
+    /// Number of items.
+    fn count(&self) -> usize;
+    /// Item `i` (`i < count()`).
+    fn get(&self, i: usize) -> Self::Item;
+    /// Overwrites item `i` (`i < count()`).
+    fn set(&mut self, i: usize, item: Self::Item);
+}
+
+impl<T: Copy> Permute for [T] {
+    type Item = T;
+    fn count(&self) -> usize {
+        self.len()
+    }
+    fn get(&self, i: usize) -> T {
+        self[i]
+    }
+    fn set(&mut self, i: usize, item: T) {
+        self[i] = item;
+    }
 }
 
 impl<'a> SortedGrid<'a> {
@@ -40,6 +66,7 @@ impl<'a> SortedGrid<'a> {
             len: 0,
             cells: 0,
             bounds: Aabb::EMPTY,
+            reordered: false,
         }
     }
 
@@ -56,6 +83,7 @@ impl<'a> SortedGrid<'a> {
         self.len = 0;
         self.cells = 0;
         self.bounds = Aabb::EMPTY;
+        self.reordered = false;
         let cap = self.storage.len().min(u32::MAX as usize);
         let kept = || {
             positions
@@ -140,23 +168,28 @@ impl<'a> SortedGrid<'a> {
         self.bounds
     }
 
-    /// Index of the `i`-th item in cell order (`None` past the end).
+    /// Index of the `i`-th item in cell order (`None` past the end; `i`
+    /// itself after [`SortedGrid::reorder`]).
     pub fn sorted_index(&self, i: usize) -> Option<u32> {
-        if i < self.len {
-            self.storage.get(i).map(|s| s.1)
-        } else {
+        if i >= self.len {
             None
+        } else if self.reordered {
+            Some(i as u32)
+        } else {
+            self.storage.get(i).map(|s| s.1)
         }
     }
 
     /// Reorders `items` (the positions the grid was built from, by index)
     /// into cell order, so that afterwards the runs of
     /// [`SortedGrid::for_each_run_in`] index `items` directly; the stored order
-    /// becomes the identity. Returns false, changing nothing, when `items` does
-    /// not have one entry per grid item.
-    pub fn reorder<T: Copy>(&mut self, items: &mut [T]) -> bool {
+    /// becomes the identity and its storage holds tags
+    /// ([`SortedGrid::set_tag`]). Returns false, changing nothing, when
+    /// `items` does not have one entry per grid item or the grid was already
+    /// reordered.
+    pub fn reorder<P: Permute + ?Sized>(&mut self, items: &mut P) -> bool {
         let n = self.len;
-        if items.len() != n {
+        if items.count() != n || self.reordered {
             return false;
         }
         let order = &mut self.storage[..n];
@@ -170,20 +203,48 @@ impl<'a> SortedGrid<'a> {
             if order[i].1 as usize == i {
                 continue;
             }
-            let first = items[i];
+            let first = items.get(i);
             let mut j = i;
             for _ in 0..n {
                 let k = order[j].1 as usize;
                 order[j].1 = j as u32;
                 if k == i {
-                    items[j] = first;
+                    items.set(j, first);
                     break;
                 }
-                items[j] = items[k];
+                items.set(j, items.get(k));
                 j = k;
             }
         }
+        for o in order.iter_mut() {
+            o.1 = 0;
+        }
+        self.reordered = true;
         true
+    }
+
+    /// Sets the tag of item `i` (one `u32` of caller data per item, kept until
+    /// the next rebuild; 0 after [`SortedGrid::reorder`]). Returns false,
+    /// changing nothing, before a reorder or past the end.
+    pub fn set_tag(&mut self, i: usize, tag: u32) -> bool {
+        if !self.reordered || i >= self.len {
+            return false;
+        }
+        match self.storage.get_mut(i) {
+            Some(s) => {
+                s.1 = tag;
+                true
+            }
+            None => false,
+        }
+    }
+
+    /// The tag of item `i` (`None` before a reorder or past the end).
+    pub fn tag(&self, i: usize) -> Option<u32> {
+        if !self.reordered || i >= self.len {
+            return None;
+        }
+        self.storage.get(i).map(|s| s.1)
     }
 
     /// Cell coordinates of `p`, clamped to the grid (NaN maps to cell 0).
@@ -295,13 +356,75 @@ impl<'a> SortedGrid<'a> {
         }
     }
 
+    /// An upper bound, over balls of radius `r` centred anywhere, of the summed
+    /// weight of the items inside: the largest total over the cells a ball
+    /// centred in one cell can reach (centres outside the grid reach no more
+    /// than from the nearest cell). `run_weight(start, end)` is the weight of
+    /// the run `[start, end)` of the cell order. 0 when empty or `r` is not
+    /// finite (queries then visit nothing).
+    pub fn max_ball_weight(&self, r: f32, run_weight: impl Fn(usize, usize) -> f32) -> f32 {
+        if self.len == 0 || !(r >= 0.0) || !r.is_finite() {
+            return 0.0;
+        }
+        let d = [
+            self.dims[0] as i64,
+            self.dims[1] as i64,
+            self.dims[2] as i64,
+        ];
+        // Cells up to m away can hold points within r of a centre in this one.
+        let m = ((r * self.inv_cell) as i64 + 1).min(d[0].max(d[1]).max(d[2]));
+        let r2 = r * r * (1.0 + 1e-4) + 1e-12;
+        let gap = |k: i64| (k.abs() - 1).max(0) as f32 * self.cell;
+        let table = &self.storage[..self.cells];
+        let end = |k: usize| table.get(k).map_or(0, |t| t.0 as usize);
+        let mut best = 0.0f32;
+        for z in 0..d[2] {
+            for y in 0..d[1] {
+                for x in 0..d[0] {
+                    let mut sum = 0.0f32;
+                    for dz in -m..=m {
+                        let zz = z + dz;
+                        let rz = r2 - gap(dz) * gap(dz);
+                        if zz < 0 || zz >= d[2] || rz < 0.0 {
+                            continue;
+                        }
+                        for dy in -m..=m {
+                            let yy = y + dy;
+                            let ry = rz - gap(dy) * gap(dy);
+                            if yy < 0 || yy >= d[1] || ry < 0.0 {
+                                continue;
+                            }
+                            let mx = ((libm::sqrtf(ry) * self.inv_cell) as i64 + 1).min(m);
+                            let x0 = (x - mx).max(0) as u32;
+                            let x1 = (x + mx).min(d[0] - 1) as u32;
+                            let k0 = self.key(x0, yy as u32, zz as u32);
+                            let k1 = self.key(x1, yy as u32, zz as u32);
+                            let start = if k0 == 0 { 0 } else { end(k0 - 1) };
+                            let stop = end(k1);
+                            if start < stop {
+                                sum += run_weight(start, stop);
+                            }
+                        }
+                    }
+                    best = best.max(sum);
+                }
+            }
+        }
+        best
+    }
+
     /// Calls `f(index)` for every item whose cell overlaps `query` (a superset
     /// of the items inside it; callers test exactly).
     pub fn for_each_in(&self, query: &Aabb, mut f: impl FnMut(u32)) {
         let order = &self.storage[..self.len];
+        let reordered = self.reordered;
         self.for_each_run_in(query, |s, e| {
-            for o in &order[s..e] {
-                f(o.1);
+            if reordered {
+                (s..e).for_each(|i| f(i as u32));
+            } else {
+                for o in &order[s..e] {
+                    f(o.1);
+                }
             }
         });
     }
@@ -387,6 +510,30 @@ mod tests {
             visits_ball * 4 < visits_box * 3,
             "{visits_ball} {visits_box}"
         );
+        // The ball-weight bound (unit weights: a count) holds for balls about
+        // every point and random centres, and is no looser than a cell block.
+        let r = 0.025;
+        let bound = g.max_ball_weight(r, |s, e| (e - s) as f32);
+        let mut most = 0;
+        for i in 0..2200 {
+            let c = if i < 2000 {
+                pts[i]
+            } else {
+                Vec3::new(
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-0.3, 0.3),
+                    rng.uniform(-0.2, 0.4),
+                )
+            };
+            let n = pts.iter().filter(|p| (*p - c).norm() < r).count();
+            assert!(n as f32 <= bound, "{n} > {bound}");
+            most = most.max(n);
+        }
+        assert!(
+            bound < 2000.0 && bound <= 30.0 * most as f32,
+            "{bound} {most}"
+        );
+        assert_eq!(g.max_ball_weight(f32::NAN, |s, e| (e - s) as f32), 0.0);
         let mut store10 = [(0u32, 0u32); 10];
         let mut small = SortedGrid::new(&mut store10);
         assert_eq!(small.rebuild(pts.iter().copied(), 0.01), 1990);
@@ -432,7 +579,7 @@ mod tests {
         assert_eq!(runs, 1);
         // With NaNs skipped the indices are not 0..len: no reordering.
         let mut eleven = [0.0f32; 11];
-        assert!(!g.reorder(&mut eleven));
+        assert!(!g.reorder(&mut eleven[..]));
         // Reordering items by the cell order sorts them by x here.
         let finite: [Vec3; 11] = core::array::from_fn(|i| pts[2 * i]);
         let mut store11 = [(0u32, 0u32); 11];
@@ -440,8 +587,31 @@ mod tests {
         assert_eq!(g11.rebuild(finite.iter().copied(), 0.01), 0);
         let mut xs: [f32; 11] = core::array::from_fn(|i| finite[i].x);
         let mut wrong = [0.0f32; 3];
-        assert!(!g11.reorder(&mut wrong));
-        assert!(g11.reorder(&mut xs));
+        assert!(!g11.reorder(&mut wrong[..]));
+        assert!(g11.reorder(&mut xs[..]));
+        assert!(
+            !g11.reorder(&mut xs[..]),
+            "a second reorder changes nothing"
+        );
+        // Tags live in the freed order storage, only after a reorder.
+        assert!(!g.set_tag(0, 7));
+        assert_eq!(g.tag(0), None);
+        assert!(g11.set_tag(3, 7));
+        assert!(!g11.set_tag(11, 1));
+        assert_eq!(
+            (g11.tag(3), g11.tag(0), g11.tag(11)),
+            (Some(7), Some(0), None)
+        );
+        // Queries of a reordered grid index the reordered items.
+        let mut hits = 0;
+        g11.for_each_in(
+            &Aabb::from_corners(Vec3::new(0.021, -0.1, -0.1), Vec3::new(0.049, 0.1, 0.1)),
+            |i| {
+                hits += 1;
+                assert!(xs[i as usize] > 0.02 && xs[i as usize] < 0.05);
+            },
+        );
+        assert_eq!(hits, 3);
         assert!(xs.windows(2).all(|w| w[0] < w[1]), "{xs:?}");
         assert_eq!(g11.sorted_index(0), Some(0));
         assert_eq!(g11.sorted_index(10), Some(10));

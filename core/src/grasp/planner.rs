@@ -196,6 +196,9 @@ pub struct PlannerWorkspace<'a> {
     cloud: SortedGrid<'a>,
     query: [QueryDensity<'a>; LINKS],
     stage1: &'a mut [Candidate],
+    /// Per link, an upper bound of its contact term ln(Q_L + floor) (0 for
+    /// links not involved), from the last [`Planner::prepare`].
+    term_max: [f32; LINKS],
 }
 
 impl<'a> PlannerWorkspace<'a> {
@@ -226,6 +229,7 @@ impl<'a> PlannerWorkspace<'a> {
             cloud: SortedGrid::new(cloud_entries),
             query,
             stage1,
+            term_max: [0.0; LINKS],
         }
     }
 
@@ -259,6 +263,9 @@ pub struct PlanStats {
     /// Annealing moves accepted (the others were rejected, most of them
     /// before every expert was evaluated).
     pub accepted: usize,
+    /// Link query densities evaluated (of `evaluations` × involved links at
+    /// most; early rejection saves the rest).
+    pub link_evaluations: usize,
 }
 
 /// The grasp planner: the hand model and the parameters.
@@ -467,6 +474,13 @@ impl Planner {
             } else {
                 ws.query[l].clear();
             }
+            // Q_L ≤ its bound, so ln(Q_L + floor) ≤ ln(bound + floor); a hair
+            // of slack for the rounding of logf.
+            ws.term_max[l] = if model.involved[l] {
+                libm::logf(ws.query[l].bound() + self.cfg.density_floor) + 1e-4
+            } else {
+                0.0
+            };
         }
         Ok(any)
     }
@@ -511,8 +525,17 @@ impl Planner {
         q: &HandConfig,
         collisions: bool,
     ) -> Energy {
-        self.energy_above(model, ws, cloud, pose, q, collisions, f32::NEG_INFINITY)
-            .unwrap_or_default()
+        self.energy_above(
+            model,
+            ws,
+            cloud,
+            pose,
+            q,
+            collisions,
+            f32::NEG_INFINITY,
+            &mut 0,
+        )
+        .unwrap_or_default()
     }
 
     /// The experts at a hand state, or `None` as soon as the total is certain
@@ -530,6 +553,7 @@ impl Planner {
         q: &HandConfig,
         collisions: bool,
         threshold: f32,
+        link_evaluations: &mut usize,
     ) -> Option<Energy> {
         let sc = self.cfg.sigma_config;
         let config = -model.config.min_distance2(q) / (2.0 * sc * sc);
@@ -537,20 +561,23 @@ impl Planner {
         let boxes = self.boxes_from_links(pose, &links);
         let table = self.table_hits(&boxes);
         let base = config - self.cfg.table_weight * table as f32;
-        // Upper bound of one contact term ln(Q + floor), Q ≤ 1 (with slack for
-        // rounding).
-        let term_max = libm::logf(1.0 + self.cfg.density_floor) + 1e-4;
-        let mut remaining = model.involved.iter().filter(|&&b| b).count() as f32;
+        // The bound of the contact terms still to come (see
+        // `PlannerWorkspace::term_max`).
+        let mut remaining: f32 = (0..LINKS)
+            .filter(|&l| model.involved[l])
+            .map(|l| ws.term_max[l])
+            .sum();
         let mut contact = 0.0;
         for l in 0..LINKS {
             if model.involved[l] {
-                if base + contact + remaining * term_max < threshold {
+                if base + contact + remaining < threshold {
                     return None;
                 }
                 let w = pose * links[l];
                 let d = ws.query[l].density(&w, &self.cfg.query);
+                *link_evaluations += 1;
                 contact += libm::logf(d + self.cfg.density_floor);
-                remaining -= 1.0;
+                remaining -= ws.term_max[l];
             }
         }
         if base + contact < threshold {
@@ -784,7 +811,16 @@ impl Planner {
             // Metropolis: accept when ce ≥ e + T ln u, u uniform in (0, 1].
             let u = 1.0 - rng.next_f32();
             let threshold = e.total + temp * libm::logf(u);
-            let ce = self.energy_above(model, ws, cloud, &cand_pose, &cq, collisions, threshold);
+            let ce = self.energy_above(
+                model,
+                ws,
+                cloud,
+                &cand_pose,
+                &cq,
+                collisions,
+                threshold,
+                &mut stats.link_evaluations,
+            );
             stats.evaluations += 1;
             if let Some(ce) = ce {
                 stats.accepted += 1;

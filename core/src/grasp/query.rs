@@ -19,7 +19,7 @@
 //! both, which is what makes looking at the back worthwhile (the paper, §III).
 
 use super::fastexp;
-use super::grid::SortedGrid;
+use super::grid::{Permute, SortedGrid};
 use super::model::{ContactModel, point_frame};
 use crate::math::{Pose, Rot3, Vec3};
 use crate::rng::Prng;
@@ -33,28 +33,88 @@ const CELL_PER_RADIUS: f32 = 0.5;
 /// (e⁻¹⁰ ≈ 4.5·10⁻⁵ of the kernel's weight).
 pub const NEGLIGIBLE_EXPONENT: f32 = -10.0;
 
-/// One kernel of a query density.
+/// Kernels per lane block of the kernel storage.
+pub const LANES: usize = 8;
+
+/// Fields of a kernel in its lane block: position x, y, z; orientation
+/// quaternion i, j, k, w; weight.
+const FIELDS: usize = 8;
+
+/// Storage for query kernels, lent by the caller (one slot per kernel of
+/// capacity). Kernels are stored as a structure of arrays in blocks of
+/// [`LANES`] slots: slot `f` of a block holds field `f` of the block's
+/// [`LANES`] kernels, so a density evaluation runs over whole lanes (SIMD on
+/// targets that have it, the same arithmetic lane by lane elsewhere).
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct QueryKernel {
+    lanes: [f32; LANES],
+}
+
+impl QueryKernel {
+    /// An empty slot, to fill caller-owned storage.
+    pub const ZERO: QueryKernel = QueryKernel {
+        lanes: [0.0; LANES],
+    };
+}
+
+/// One kernel of a query density: a link pose and its weight.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Kernel {
     /// Link origin, world frame.
     pub pos: Vec3,
     /// Link orientation, world frame.
     pub rot: Rot3,
     /// Normalised weight (the kernels of one density sum to 1).
     pub weight: f32,
-    /// Running sum of the weights up to and including this kernel (for
-    /// sampling by weight).
-    pub cum: f32,
 }
 
-impl QueryKernel {
-    /// A zero kernel, to fill caller-owned storage.
-    pub const ZERO: QueryKernel = QueryKernel {
-        pos: Vec3::new(0.0, 0.0, 0.0),
-        rot: Rot3::new_unchecked(nalgebra::Quaternion::new(1.0, 0.0, 0.0, 0.0)),
-        weight: 0.0,
-        cum: 0.0,
-    };
+/// The first `n` kernels of the slots, viewed kernel by kernel (for building
+/// and for the grid's reordering).
+struct Slots<'s> {
+    s: &'s mut [QueryKernel],
+    n: usize,
+}
+
+impl Slots<'_> {
+    fn fields(&self, i: usize) -> [f32; FIELDS] {
+        let (b, l) = (i / LANES * LANES, i % LANES);
+        core::array::from_fn(|f| self.s.get(b + f).map_or(0.0, |s| s.lanes[l]))
+    }
+
+    fn set_fields(&mut self, i: usize, v: [f32; FIELDS]) {
+        let (b, l) = (i / LANES * LANES, i % LANES);
+        for (f, x) in v.iter().enumerate() {
+            if let Some(s) = self.s.get_mut(b + f) {
+                s.lanes[l] = *x;
+            }
+        }
+    }
+}
+
+impl Permute for Slots<'_> {
+    type Item = [f32; FIELDS];
+    fn count(&self) -> usize {
+        self.n
+    }
+    fn get(&self, i: usize) -> [f32; FIELDS] {
+        self.fields(i)
+    }
+    fn set(&mut self, i: usize, item: [f32; FIELDS]) {
+        self.set_fields(i, item);
+    }
+}
+
+fn kernel_fields(pos: &Vec3, rot: &Rot3, weight: f32) -> [f32; FIELDS] {
+    let q = &rot.coords;
+    [pos.x, pos.y, pos.z, q.x, q.y, q.z, q.w, weight]
+}
+
+fn fields_kernel(v: &[f32; FIELDS]) -> Kernel {
+    Kernel {
+        pos: Vec3::new(v[0], v[1], v[2]),
+        rot: Rot3::new_unchecked(nalgebra::Quaternion::new(v[6], v[3], v[4], v[5])),
+        weight: v[7],
+    }
 }
 
 /// Bandwidths and options of query densities.
@@ -87,30 +147,39 @@ impl Default for QueryConfig {
 /// The query density of one link over caller-owned storage.
 #[derive(Debug)]
 pub struct QueryDensity<'a> {
-    kernels: &'a mut [QueryKernel],
+    slots: &'a mut [QueryKernel],
     len: usize,
     grid: SortedGrid<'a>,
+    /// Upper bound of the density over every pose.
+    bound: f32,
 }
 
 impl<'a> QueryDensity<'a> {
-    /// An empty density over `kernels` and `entries` (same length: the
-    /// capacity).
+    /// An empty density over `kernels` and `entries` (same length; the
+    /// capacity is that length rounded down to whole lane blocks).
     pub fn new(kernels: &'a mut [QueryKernel], entries: &'a mut [(u32, u32)]) -> Self {
         QueryDensity {
-            kernels,
+            slots: kernels,
             len: 0,
             grid: SortedGrid::new(entries),
+            bound: 0.0,
         }
     }
 
     /// Capacity in kernels.
     pub fn capacity(&self) -> usize {
-        self.kernels.len().min(self.grid.capacity())
+        (self.slots.len() / LANES * LANES).min(self.grid.capacity())
     }
 
-    /// The kernels.
-    pub fn kernels(&self) -> &[QueryKernel] {
-        &self.kernels[..self.len]
+    /// Kernel `i` (in the density's storage order; `None` past the end).
+    pub fn kernel(&self, i: usize) -> Option<Kernel> {
+        if i >= self.len {
+            return None;
+        }
+        let (b, l) = (i / LANES * LANES, i % LANES);
+        let v: [f32; FIELDS] =
+            core::array::from_fn(|f| self.slots.get(b + f).map_or(0.0, |s| s.lanes[l]));
+        Some(fields_kernel(&v))
     }
 
     /// Number of kernels.
@@ -123,9 +192,17 @@ impl<'a> QueryDensity<'a> {
         self.len == 0
     }
 
+    /// An upper bound of [`QueryDensity::density`] over every pose (the
+    /// largest kernel weight a ball of the cut-off radius can hold, from the
+    /// grid's cells), for bounding partial sums of log densities.
+    pub fn bound(&self) -> f32 {
+        self.bound
+    }
+
     /// Empties the density.
     pub fn clear(&mut self) {
         self.len = 0;
+        self.bound = 0.0;
         self.grid.rebuild(core::iter::empty(), 1.0);
     }
 
@@ -143,7 +220,7 @@ impl<'a> QueryDensity<'a> {
         self.len = 0;
         let n = samples.min(self.capacity());
         if cloud.is_empty() || model.kernels.is_empty() || n == 0 {
-            self.grid.rebuild(core::iter::empty(), 1.0);
+            self.clear();
             return 0;
         }
         let inv2s2 = 1.0 / (2.0 * cfg.sigma_curvature * cfg.sigma_curvature).max(1e-9);
@@ -202,16 +279,18 @@ impl<'a> QueryDensity<'a> {
             if !crate::math::pose_is_finite(&pose) {
                 continue;
             }
-            let Some(slot) = self.kernels.get_mut(self.len) else {
+            if self.len >= n {
                 break;
-            };
+            }
             total += wsum;
-            *slot = QueryKernel {
-                pos: pose.translation.vector,
-                rot: pose.rotation,
-                weight: wsum,
-                cum: total,
+            let mut view = Slots {
+                s: &mut *self.slots,
+                n,
             };
+            view.set_fields(
+                self.len,
+                kernel_fields(&pose.translation.vector, &pose.rotation, wsum),
+            );
             self.len += 1;
         }
         if !(total > 0.0) {
@@ -220,34 +299,68 @@ impl<'a> QueryDensity<'a> {
         // Bucket the kernels by cell and store them in cell order, so that a
         // density evaluation reads contiguous runs.
         let cell = CELL_PER_RADIUS * RADIUS_SIGMAS * cfg.sigma_pos;
-        let kernels = &mut self.kernels[..self.len];
-        self.grid.rebuild(kernels.iter().map(|k| k.pos), cell);
-        if !self.grid.reorder(kernels) {
+        let used = self.len.div_ceil(LANES) * LANES;
+        let (len, slots) = (self.len, &self.slots[..used]);
+        let pos = (0..len).map(|i| {
+            let (b, l) = (i / LANES * LANES, i % LANES);
+            let f = |k: usize| slots.get(b + k).map_or(f32::NAN, |s| s.lanes[l]);
+            Vec3::new(f(0), f(1), f(2))
+        });
+        self.grid.rebuild(pos, cell);
+        let mut view = Slots {
+            s: &mut *self.slots,
+            n: self.len,
+        };
+        // Lanes past the last kernel hold weight 0 (they never count).
+        for i in self.len..used {
+            view.set_fields(i, [0.0; FIELDS]);
+        }
+        if !self.grid.reorder(&mut view) {
             // Cannot happen (finite kernels, storage as large as the kernels);
             // an empty density is the safe answer.
-            self.len = 0;
-            self.grid.rebuild(core::iter::empty(), 1.0);
+            self.clear();
             return 0;
         }
+        // Normalise; the running sums (for sampling by weight) are the grid's
+        // tags, as f32 bits (monotone for non-negative values).
         let inv = if total > 0.0 { 1.0 / total } else { 0.0 };
         let mut cum = 0.0f32;
-        for k in kernels.iter_mut() {
-            k.weight *= inv;
-            cum += k.weight;
-            k.cum = cum;
+        for i in 0..self.len {
+            let mut v = view.fields(i);
+            v[7] *= inv;
+            cum += v[7];
+            view.set_fields(i, v);
+            self.grid.set_tag(i, cum.to_bits());
         }
+        let r = RADIUS_SIGMAS * cfg.sigma_pos;
+        let grid = &self.grid;
+        let run_weight = |s: usize, e: usize| {
+            let at = |i: usize| grid.tag(i).map_or(0.0, f32::from_bits);
+            let before = if s == 0 { 0.0 } else { at(s - 1) };
+            (at(e.saturating_sub(1)) - before).max(0.0)
+        };
+        // Slack for a unit quaternion's |dot| rounding above 1.
+        self.bound = grid.max_ball_weight(r, run_weight) * 1.001;
         self.len
     }
 
     /// Draws a kernel by weight (`None` when empty).
-    pub fn sample(&self, rng: &mut Prng) -> Option<&QueryKernel> {
-        let ks = self.kernels();
-        if ks.is_empty() {
+    pub fn sample(&self, rng: &mut Prng) -> Option<Kernel> {
+        if self.len == 0 {
             return None;
         }
-        let u = rng.next_f32();
-        let i = ks.partition_point(|k| k.cum < u).min(ks.len() - 1);
-        ks.get(i)
+        let u = rng.next_f32().to_bits();
+        // The first kernel whose running sum reaches u.
+        let (mut lo, mut hi) = (0, self.len);
+        while lo < hi {
+            let mid = (lo + hi) / 2;
+            if self.grid.tag(mid).unwrap_or(u32::MAX) < u {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        self.kernel(lo.min(self.len - 1))
     }
 
     /// Q_L at a link pose: `Σ_j w_j exp(−|x − x_j|²/2σ_p²) exp(κ(|⟨q, q_j⟩| − 1))`
@@ -260,24 +373,69 @@ impl<'a> QueryDensity<'a> {
         let r2 = r * r;
         let inv2s2 = 1.0 / (2.0 * cfg.sigma_pos * cfg.sigma_pos);
         let kappa = cfg.kappa;
-        let mut sum = 0.0f32;
-        let ks = self.kernels();
+        let slots = &self.slots[..self.len.div_ceil(LANES) * LANES];
+        let c = BlockQuery {
+            x: [x.x, x.y, x.z],
+            q: [q.x, q.y, q.z, q.w],
+            kappa,
+            inv2s2,
+            r2,
+        };
+        // One partial sum per lane, added up in lane order at the end (the
+        // same order on every target).
+        let mut acc = [0.0f32; LANES];
         self.grid.for_each_run_in_ball(&x, r, |s, e| {
-            for k in ks.get(s..e).unwrap_or(&[]) {
-                let dx = k.pos.x - x.x;
-                let dy = k.pos.y - x.y;
-                let dz = k.pos.z - x.z;
-                let d2 = dx * dx + dy * dy + dz * dz;
-                if d2 < r2 {
-                    let c = &k.rot.coords;
-                    let dot = (q.x * c.x + q.y * c.y + q.z * c.z + q.w * c.w).abs();
-                    let ex = kappa * (dot - 1.0) - d2 * inv2s2;
-                    if ex > NEGLIGIBLE_EXPONENT {
-                        sum += k.weight * fastexp::exp(ex);
-                    }
-                }
+            for b in s / LANES..e.div_ceil(LANES) {
+                let Some(blk) = slots
+                    .get(b * LANES..(b + 1) * LANES)
+                    .and_then(|k| <&[QueryKernel; LANES]>::try_from(k).ok())
+                else {
+                    break;
+                };
+                // Lanes [lo, hi) of this block belong to the run.
+                let base = b * LANES;
+                let lo = s.saturating_sub(base) as f32;
+                let hi = (e - base).min(LANES) as f32;
+                c.add_block(blk, lo, hi, &mut acc);
             }
         });
-        sum
+        acc.iter().sum()
+    }
+}
+
+/// A density evaluation's constants, for [`BlockQuery::add_block`].
+struct BlockQuery {
+    x: [f32; 3],
+    q: [f32; 4],
+    kappa: f32,
+    inv2s2: f32,
+    r2: f32,
+}
+
+/// Lane numbers as f32, for branch-free lane masks.
+const LANE_INDEX: [f32; LANES] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+
+impl BlockQuery {
+    /// Adds the terms of lanes `[lo, hi)` of one block to `acc`, lane by lane
+    /// and without branches (so it compiles to SIMD where there is some).
+    #[inline(always)]
+    fn add_block(&self, blk: &[QueryKernel; LANES], lo: f32, hi: f32, acc: &mut [f32; LANES]) {
+        let [px, py, pz, qx, qy, qz, qw, w] = blk;
+        for l in 0..LANES {
+            let dx = px.lanes[l] - self.x[0];
+            let dy = py.lanes[l] - self.x[1];
+            let dz = pz.lanes[l] - self.x[2];
+            let d2 = dx * dx + dy * dy + dz * dz;
+            let dot = (self.q[0] * qx.lanes[l]
+                + self.q[1] * qy.lanes[l]
+                + self.q[2] * qz.lanes[l]
+                + self.q[3] * qw.lanes[l])
+                .abs();
+            let ex = self.kappa * (dot - 1.0) - d2 * self.inv2s2;
+            let v = w.lanes[l] * fastexp::exp_lane(ex);
+            let li = LANE_INDEX[l];
+            let inside = (li >= lo) & (li < hi) & (d2 < self.r2) & (ex > NEGLIGIBLE_EXPONENT);
+            acc[l] += if inside { v } else { 0.0 };
+        }
     }
 }

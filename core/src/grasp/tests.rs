@@ -8,6 +8,7 @@ use crate::hand::LINKS;
 use crate::math::{Pose, Rot3, Vec3};
 use crate::rng::Prng;
 use crate::surface::SurfacePoint;
+use query::NEGLIGIBLE_EXPONENT;
 
 pub(crate) const PINCH: &[u8] = include_bytes!("../../../sim/demos/pinch.ggd");
 pub(crate) const POWER: &[u8] = include_bytes!("../../../sim/demos/power.ggd");
@@ -253,4 +254,83 @@ fn huge_approach_normalises_and_bad_rotation_is_refused() {
         GraspModel::<96, 24>::learn(&d, &LearnConfig::default()).unwrap_err(),
         LearnError::NonFinite
     );
+}
+
+#[test]
+fn query_density_matches_a_direct_sum_and_stays_under_its_bound() {
+    let (m, cloud, _) = learn(PINCH);
+    // 1003 slots per link: capacity 1000 kernels, the last block partial.
+    let mut b = Buffers::new(cloud.len(), 1003, 10);
+    let mut ws = b.ws();
+    let planner = Planner::new(PlannerConfig {
+        query_samples: 997,
+        ..PlannerConfig::default()
+    });
+    planner.prepare(&m, &cloud, &mut ws, 5).unwrap();
+    let cfg = planner.cfg.query;
+    let r = 2.5 * cfg.sigma_pos;
+    let inv2s2 = 1.0 / (2.0 * cfg.sigma_pos * cfg.sigma_pos);
+    let mut checked = 0;
+    for l in m.involved_links() {
+        let d = ws.query(l).unwrap();
+        assert!(d.len() > 900 && d.len() <= 997, "{}", d.len());
+        let ks: Vec<_> = (0..d.len()).map(|i| d.kernel(i).unwrap()).collect();
+        assert!(d.kernel(d.len()).is_none());
+        let wsum: f64 = ks.iter().map(|k| k.weight as f64).sum();
+        assert!((wsum - 1.0).abs() < 1e-4, "{wsum}");
+        let mut rng = Prng::new(9);
+        for _ in 0..400 {
+            let k = ks[rng.below(ks.len() as u32) as usize];
+            let pos = k.pos
+                + Vec3::new(
+                    rng.gaussian(0.0, 0.006),
+                    rng.gaussian(0.0, 0.006),
+                    rng.gaussian(0.0, 0.006),
+                );
+            let rot = Rot3::from_scaled_axis(Vec3::new(
+                rng.gaussian(0.0, 0.3),
+                rng.gaussian(0.0, 0.3),
+                rng.gaussian(0.0, 0.3),
+            )) * k.rot;
+            let pose = Pose::from_parts(pos.into(), rot);
+            let got = d.density(&pose, &cfg) as f64;
+            // The same terms, summed over every kernel.
+            let q = rot.coords;
+            let want: f64 = ks
+                .iter()
+                .map(|k| {
+                    let (dx, dy, dz) = (k.pos.x - pos.x, k.pos.y - pos.y, k.pos.z - pos.z);
+                    let d2 = dx * dx + dy * dy + dz * dz;
+                    let c = k.rot.coords;
+                    let dot = (q.x * c.x + q.y * c.y + q.z * c.z + q.w * c.w).abs();
+                    let ex = cfg.kappa * (dot - 1.0) - d2 * inv2s2;
+                    if d2 < r * r && ex > NEGLIGIBLE_EXPONENT {
+                        k.weight as f64 * (ex as f64).exp()
+                    } else {
+                        0.0
+                    }
+                })
+                .sum();
+            assert!((got - want).abs() <= 1e-5 * want + 1e-12, "{got} {want}");
+            assert!(got <= d.bound() as f64, "{got} > bound {}", d.bound());
+            checked += (want > 0.0) as usize;
+        }
+        // Sampling follows the weights: the weight below the median x against
+        // the fraction of draws there.
+        let mut xs: Vec<f32> = ks.iter().map(|k| k.pos.x).collect();
+        xs.sort_by(f32::total_cmp);
+        let t = xs[xs.len() / 2];
+        let w_below: f64 = ks
+            .iter()
+            .filter(|k| k.pos.x < t)
+            .map(|k| k.weight as f64)
+            .sum();
+        let draws = 20_000;
+        let below = (0..draws)
+            .filter(|_| d.sample(&mut rng).unwrap().pos.x < t)
+            .count();
+        let f = below as f64 / draws as f64;
+        assert!((f - w_below).abs() < 0.015, "{f} vs {w_below}");
+    }
+    assert!(checked > 1000, "{checked}");
 }

@@ -123,8 +123,14 @@ pub fn run(runs: usize, json: bool) -> anyhow::Result<()> {
             );
             let s = &r.stats;
             println!(
-                "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {})",
-                s.stage2, s.rejected, s.rejected_penetration, s.rejected_table, s.rejected_touch
+                "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {}); moves accepted {}, link densities evaluated {}",
+                s.stage2,
+                s.rejected,
+                s.rejected_penetration,
+                s.rejected_table,
+                s.rejected_touch,
+                s.accepted,
+                s.link_evaluations
             );
         }
     }
