@@ -25,9 +25,12 @@ use gazegrasp_core::perception::{CloudPoint, IndexEntry, Label, SpatialIndex};
 use gazegrasp_core::rng::Prng;
 use gazegrasp_core::surface::SurfacePoint;
 use gazegrasp_core::views::ViewSet;
-use gazegrasp_sim::arm::{ArmConfig, SimArm, SimClock};
+use gazegrasp_hal::camera::DepthCamera;
+use gazegrasp_hal::hand::Hand;
+use gazegrasp_sim::arm::{ArmConfig, SimArm, SimClock, Wrist};
 use gazegrasp_sim::camera::CarmineConfig;
 use gazegrasp_sim::camera_device::SimDepthCamera;
+use gazegrasp_sim::faults::{FaultPlan, FaultyArm, FaultyCamera, FaultyHand, Injected};
 use gazegrasp_sim::hand_device::SimHand;
 use gazegrasp_sim::judge::{Judge, JudgeConfig, JudgeWorld, Judgement};
 use gazegrasp_sim::scene::{PoseJitter, Scene};
@@ -204,6 +207,24 @@ pub struct TrialSetup {
     pub capacities: Capacities,
     /// Give up after this much simulated time.
     pub max_sim_time: Duration,
+    /// The camera's image size.
+    pub camera: CameraMode,
+    /// The grasp planner's configuration.
+    pub planner: PlannerConfig,
+    /// Device faults to inject (`None`: the devices behave). The arm's apply
+    /// to every trial; the camera's and the hand's to the simulated camera
+    /// and hand of [`run_trial`] and [`run_trial_observed`].
+    pub faults: Option<FaultPlan>,
+}
+
+/// The simulated Carmine's image size.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CameraMode {
+    /// 640×480, the paper's.
+    #[default]
+    Vga,
+    /// 320×240, the Carmine's decimated mode (four times fewer pixels).
+    Qvga,
 }
 
 impl TrialSetup {
@@ -218,6 +239,9 @@ impl TrialSetup {
             noise: true,
             capacities: Capacities::default(),
             max_sim_time: Duration::from_secs(900),
+            camera: CameraMode::Vga,
+            planner: PlannerConfig::default(),
+            faults: None,
         }
     }
 }
@@ -242,6 +266,10 @@ pub struct TrialReport {
     pub sim_time: Duration,
     /// Wall-clock time of the whole trial, ms.
     pub trial_ms: f64,
+    /// Every fault the devices injected (the devices' own, then the arm's).
+    pub injected: Vec<Injected>,
+    /// Runner ticks until the trial ended.
+    pub ticks: u64,
 }
 
 /// Simulated time per runner tick.
@@ -250,11 +278,189 @@ pub const TICK: Duration = Duration::from_millis(10);
 /// Sub-stream of the camera noise under the trial seed.
 const STREAM_NOISE: u64 = 0x4e4f_4953;
 
+/// The pieces of the simulated rig that a trial's devices are built from.
+pub struct Rig {
+    /// The scene, with the trial's pose jitter applied.
+    pub scene: Arc<Scene>,
+    /// Ξ, the candidate views.
+    pub views: ViewSet,
+    /// The simulated camera's model (intrinsics, noise).
+    pub camera: CarmineConfig,
+    /// The camera-noise seed derived from the trial seed.
+    pub noise_seed: u64,
+    /// The simulated arm's wrist (the camera pose now).
+    pub wrist: Wrist,
+    /// The trial's virtual clock.
+    pub clock: SimClock,
+}
+
+/// The arm of every trial: the simulated arm behind the fault injector of
+/// [`TrialSetup::faults`] (which passes everything through when no arm fault
+/// is planned).
+pub type TrialArm = FaultyArm<SimArm>;
+
+/// The camera and hand of a trial and how its loop advances time. The arm is
+/// always the simulated [`TrialArm`] and the clock the virtual [`SimClock`];
+/// [`run_trial`] uses the simulated camera and hand, the firmware's `hw`
+/// module the hardware drivers.
+pub trait Devices {
+    /// The depth camera.
+    type Camera: DepthCamera;
+    /// The hand.
+    type Hand: Hand;
+
+    /// Builds the camera and the hand.
+    fn build(&mut self, rig: &Rig) -> anyhow::Result<(Self::Camera, Self::Hand)>;
+
+    /// Called after every runner tick: moves the clock on by [`TICK`] (and
+    /// does the devices' periodic work on the way).
+    fn advance<B: Executable>(
+        &mut self,
+        _runner: &mut Runner<B, Self::Camera, TrialArm, Self::Hand, SimClock>,
+        clock: &SimClock,
+    ) -> anyhow::Result<()> {
+        clock.advance(TICK);
+        Ok(())
+    }
+
+    /// Called once when the trial is over, before the verdict.
+    fn finish<B: Executable>(
+        &mut self,
+        _runner: &mut Runner<B, Self::Camera, TrialArm, Self::Hand, SimClock>,
+        _clock: &SimClock,
+    ) -> anyhow::Result<()> {
+        Ok(())
+    }
+
+    /// The faults the camera and hand injected (after [`Devices::finish`]).
+    fn injected(&self) -> Vec<Injected> {
+        Vec::new()
+    }
+}
+
+/// The simulated camera of [`run_trial`], behind its fault injector.
+pub type SimCamera = FaultyCamera<SimDepthCamera, SimClock>;
+
+/// The simulated hand of [`run_trial`], behind its fault injector.
+pub type TrialHand = FaultyHand<SimHand>;
+
+/// The runner of a simulated trial, as [`TrialObserver::after_tick`] sees it.
+pub type SimRunner<B> = Runner<B, SimCamera, TrialArm, TrialHand, SimClock>;
+
+/// Watches (and may steer) a simulated trial from outside: the hooks of
+/// [`run_trial_observed`].
+pub trait TrialObserver {
+    /// Every trace event, as it happens.
+    fn on_event(&mut self, _event: &TraceEvent) {}
+    /// After every runner tick (before the clock advances) and once at the
+    /// end: the runner with its controller and devices, e.g. to type
+    /// console commands or to inspect what the arm was commanded.
+    fn after_tick<B: Executable>(&mut self, _runner: &mut SimRunner<B>) {}
+}
+
+impl<O: TrialObserver> TrialObserver for &mut O {
+    fn on_event(&mut self, event: &TraceEvent) {
+        (**self).on_event(event)
+    }
+    fn after_tick<B: Executable>(&mut self, runner: &mut SimRunner<B>) {
+        (**self).after_tick(runner)
+    }
+}
+
+/// The simulated camera and hand of [`run_trial`], with the camera and hand
+/// faults of the plan, and an observer.
+struct SimDevices<'o, O> {
+    plan: FaultPlan,
+    observer: &'o std::cell::RefCell<O>,
+    injected: Vec<Injected>,
+}
+
+impl<O: TrialObserver> Devices for SimDevices<'_, O> {
+    type Camera = SimCamera;
+    type Hand = TrialHand;
+
+    fn build(&mut self, rig: &Rig) -> anyhow::Result<(SimCamera, TrialHand)> {
+        let camera = SimDepthCamera::new(
+            rig.scene.clone(),
+            rig.camera,
+            rig.noise_seed,
+            rig.wrist.clone(),
+            rig.clock.clone(),
+        )
+        .map_err(|e| anyhow!("camera: {e}"))?;
+        Ok((
+            FaultyCamera::new(camera, &self.plan, rig.clock.clone()),
+            FaultyHand::new(SimHand::new(), &self.plan),
+        ))
+    }
+
+    fn advance<B: Executable>(
+        &mut self,
+        runner: &mut SimRunner<B>,
+        clock: &SimClock,
+    ) -> anyhow::Result<()> {
+        self.observer.borrow_mut().after_tick(runner);
+        clock.advance(TICK);
+        Ok(())
+    }
+
+    fn finish<B: Executable>(
+        &mut self,
+        runner: &mut SimRunner<B>,
+        _clock: &SimClock,
+    ) -> anyhow::Result<()> {
+        self.observer.borrow_mut().after_tick(runner);
+        self.injected = runner.camera_mut().injected().to_vec();
+        self.injected
+            .extend_from_slice(runner.hand_mut().injected());
+        Ok(())
+    }
+
+    fn injected(&self) -> Vec<Injected> {
+        self.injected.clone()
+    }
+}
+
 /// Runs one trial. `on_event` sees every trace event as it happens (for
 /// printing), with the controller's backend for context.
 pub fn run_trial(
     setup: &TrialSetup,
     models: &[Model],
+    mut on_event: impl FnMut(&TraceEvent),
+) -> anyhow::Result<TrialReport> {
+    /// Forwards events to a closure.
+    struct Events<F>(F);
+    impl<F: FnMut(&TraceEvent)> TrialObserver for Events<F> {
+        fn on_event(&mut self, event: &TraceEvent) {
+            (self.0)(event)
+        }
+    }
+    run_trial_observed(setup, models, &mut Events(&mut on_event))
+}
+
+/// [`run_trial`] with an observer that also sees the runner after every
+/// tick.
+pub fn run_trial_observed<O: TrialObserver>(
+    setup: &TrialSetup,
+    models: &[Model],
+    observer: &mut O,
+) -> anyhow::Result<TrialReport> {
+    let observer = std::cell::RefCell::new(observer);
+    let mut devices = SimDevices {
+        plan: setup.faults.clone().unwrap_or_default(),
+        observer: &observer,
+        injected: Vec::new(),
+    };
+    run_trial_with(setup, models, &mut devices, |e| {
+        observer.borrow_mut().on_event(e)
+    })
+}
+
+/// [`run_trial`] with the camera and hand of `devices`.
+pub fn run_trial_with<D: Devices>(
+    setup: &TrialSetup,
+    models: &[Model],
+    devices: &mut D,
     mut on_event: impl FnMut(&TraceEvent),
 ) -> anyhow::Result<TrialReport> {
     let wall = WallInstant::now();
@@ -264,14 +470,18 @@ pub fn run_trial(
     }
     let scene = Arc::new(scene);
     let views = ViewSet::standard();
+    let cam_base = match setup.camera {
+        CameraMode::Vga => CarmineConfig::vga(),
+        CameraMode::Qvga => CarmineConfig::qvga(),
+    };
     let cam_cfg = if setup.noise {
-        CarmineConfig::vga()
+        cam_base
     } else {
-        CarmineConfig::vga().noise_free()
+        cam_base.noise_free()
     };
     let pixels = cam_cfg.intrinsics.pixel_count();
     let mut storage = HostStorage::new(&setup.capacities, pixels);
-    let planner = Planner::new(PlannerConfig::default());
+    let planner = Planner::new(setup.planner);
     let backend = ActiveVision::new(setup.active, views.clone(), models, planner, storage.lend())
         .map_err(|e| anyhow!("backend: {e}"))?;
     let controller = Controller::new(backend, setup.controller, setup.seed)
@@ -279,16 +489,20 @@ pub fn run_trial(
 
     let clock = SimClock::new(Instant::ZERO);
     let arm = SimArm::new(ArmConfig::default(), clock.clone(), *views.head());
+    let wrist = arm.wrist();
+    let plan = setup.faults.clone().unwrap_or_default();
+    let arm: TrialArm = FaultyArm::new(arm, &plan);
     let noise_seed = Prng::derive(setup.seed, &[STREAM_NOISE]).next_u64();
-    let camera = SimDepthCamera::new(
-        scene.clone(),
-        cam_cfg,
+    let rig = Rig {
+        scene: scene.clone(),
+        views: views.clone(),
+        camera: cam_cfg,
         noise_seed,
-        arm.wrist(),
-        clock.clone(),
-    )
-    .map_err(|e| anyhow!("camera: {e}"))?;
-    let mut runner = Runner::new(controller, camera, arm, SimHand::new(), clock.clone());
+        wrist,
+        clock: clock.clone(),
+    };
+    let (camera, hand) = devices.build(&rig)?;
+    let mut runner = Runner::new(controller, camera, arm, hand, clock.clone());
 
     let mut trace = Vec::new();
     let mut fresh = Vec::new();
@@ -308,8 +522,13 @@ pub fn run_trial(
             }
             break;
         }
-        clock.advance(TICK);
+        devices.advance(&mut runner, &clock)?;
     }
+    let sim_time = clock.now().saturating_duration_since(Instant::ZERO);
+    devices.finish(&mut runner, &clock)?;
+    let mut injected = devices.injected();
+    injected.extend_from_slice(runner.arm_mut().injected());
+    let ticks = runner.stats().ticks;
     let c = runner.controller();
     let summary = c.summary();
     let grasp = summary.grasp.and_then(|g| c.backend().grasp(g).cloned());
@@ -338,8 +557,10 @@ pub fn run_trial(
         reason,
         judgement,
         grasp,
-        sim_time: clock.now().saturating_duration_since(Instant::ZERO),
+        sim_time,
         trial_ms: wall.elapsed().as_secs_f64() * 1e3,
+        injected,
+        ticks,
     })
 }
 
