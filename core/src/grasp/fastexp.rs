@@ -47,6 +47,8 @@ pub fn exp(x: f32) -> f32 {
 /// range the result is [`exp`]'s bit for bit.
 #[inline(always)]
 pub fn exp_lane(x: f32) -> f32 {
+    // Not `clamp`: that keeps NaN, and NaN must not reach the exponent bits.
+    #[allow(clippy::manual_clamp)]
     let x = x.max(-87.0).min(88.0);
     let n = (x * core::f32::consts::LOG2_E + ROUND) - ROUND;
     let f = ((x - n * LN2_HI) - n * LN2_LO) * core::f32::consts::LOG2_E;
