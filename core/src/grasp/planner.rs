@@ -196,6 +196,9 @@ pub struct PlannerWorkspace<'a> {
     cloud: SortedGrid<'a>,
     query: [QueryDensity<'a>; LINKS],
     stage1: &'a mut [Candidate],
+    /// Per link, an upper bound of its contact term ln(Q_L + floor) (0 for
+    /// links not involved), from the last [`Planner::prepare`].
+    term_max: [f32; LINKS],
 }
 
 impl<'a> PlannerWorkspace<'a> {
@@ -226,6 +229,7 @@ impl<'a> PlannerWorkspace<'a> {
             cloud: SortedGrid::new(cloud_entries),
             query,
             stage1,
+            term_max: [0.0; LINKS],
         }
     }
 
@@ -240,6 +244,8 @@ impl<'a> PlannerWorkspace<'a> {
 pub struct PlanStats {
     /// Ranked candidates written to the output.
     pub candidates: usize,
+    /// … of which valid (all of them unless invalid ones are ranked too).
+    pub valid: usize,
     /// Candidates run through stage one.
     pub stage1: usize,
     /// Candidates run through stage two.
@@ -254,6 +260,12 @@ pub struct PlanStats {
     pub rejected_touch: usize,
     /// Energy evaluations.
     pub evaluations: usize,
+    /// Annealing moves accepted (the others were rejected, most of them
+    /// before every expert was evaluated).
+    pub accepted: usize,
+    /// Link query densities evaluated (of `evaluations` × involved links at
+    /// most; early rejection saves the rest).
+    pub link_evaluations: usize,
 }
 
 /// The grasp planner: the hand model and the parameters.
@@ -428,6 +440,7 @@ impl Planner {
         let n = kept.min(out.len());
         out[..n].copy_from_slice(&ranked[..n]);
         stats.candidates = n;
+        stats.valid = n;
         Ok(stats)
     }
 
@@ -461,6 +474,13 @@ impl Planner {
             } else {
                 ws.query[l].clear();
             }
+            // Q_L ≤ its bound, so ln(Q_L + floor) ≤ ln(bound + floor); a hair
+            // of slack for the rounding of logf.
+            ws.term_max[l] = if model.involved[l] {
+                libm::logf(ws.query[l].bound() + self.cfg.density_floor) + 1e-4
+            } else {
+                0.0
+            };
         }
         Ok(any)
     }
@@ -505,34 +525,94 @@ impl Planner {
         q: &HandConfig,
         collisions: bool,
     ) -> Energy {
+        self.energy_above(
+            model,
+            ws,
+            cloud,
+            pose,
+            q,
+            collisions,
+            f32::NEG_INFINITY,
+            &mut 0,
+        )
+        .unwrap_or_default()
+    }
+
+    /// The experts at a hand state, or `None` as soon as the total is certain
+    /// to fall below `threshold` (early rejection of an annealing move: every
+    /// contact term is at most `ln(1 + floor)` and the table and collision
+    /// terms only subtract, so a partial sum plus the bound on the terms still
+    /// to come that is below the threshold decides the move without them).
+    #[allow(clippy::too_many_arguments)]
+    fn energy_above<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+        collisions: bool,
+        threshold: f32,
+        link_evaluations: &mut usize,
+    ) -> Option<Energy> {
+        let sc = self.cfg.sigma_config;
+        let config = -model.config.min_distance2(q) / (2.0 * sc * sc);
         let links = self.hand.link_poses(q);
+        let boxes = self.boxes_from_links(pose, &links);
+        let table = self.table_hits(&boxes);
+        let base = config - self.cfg.table_weight * table as f32;
+        // The bound of the contact terms still to come (see
+        // `PlannerWorkspace::term_max`).
+        let mut remaining: f32 = (0..LINKS)
+            .filter(|&l| model.involved[l])
+            .map(|l| ws.term_max[l])
+            .sum();
         let mut contact = 0.0;
         for l in 0..LINKS {
             if model.involved[l] {
+                if base + contact + remaining < threshold {
+                    return None;
+                }
                 let w = pose * links[l];
                 let d = ws.query[l].density(&w, &self.cfg.query);
+                *link_evaluations += 1;
                 contact += libm::logf(d + self.cfg.density_floor);
+                remaining -= ws.term_max[l];
             }
         }
-        let sc = self.cfg.sigma_config;
-        let config = -model.config.min_distance2(q) / (2.0 * sc * sc);
-        let boxes = self.boxes_from_links(pose, &links);
-        let table = self.table_hits(&boxes);
+        if base + contact < threshold {
+            return None;
+        }
         let penetrations = if collisions {
-            self.penetrations(ws, cloud, &boxes, u16::MAX)
+            // Only as many points as can still keep the move above the
+            // threshold are worth counting.
+            let slack = (base + contact - threshold) / self.cfg.collision_weight.max(1e-9);
+            let cap = if slack.is_finite() && slack < u16::MAX as f32 {
+                slack as u16 + 1
+            } else {
+                u16::MAX
+            };
+            let n = self.penetrations(ws, cloud, &boxes, cap);
+            if n >= cap && cap < u16::MAX {
+                return None;
+            }
+            n
         } else {
             0
         };
         let total = contact + config
             - self.cfg.table_weight * table as f32
             - self.cfg.collision_weight * penetrations as f32;
-        Energy {
+        if total < threshold {
+            return None;
+        }
+        Some(Energy {
             total,
             contact,
             config,
             penetrations,
             table,
-        }
+        })
     }
 
     fn boxes_from_links(
@@ -728,11 +808,22 @@ impl Planner {
             if !is_finite3(&cand_pose.translation.vector) {
                 continue;
             }
-            let ce = self.energy(model, ws, cloud, &cand_pose, &cq, collisions);
+            // Metropolis: accept when ce ≥ e + T ln u, u uniform in (0, 1].
+            let u = 1.0 - rng.next_f32();
+            let threshold = e.total + temp * libm::logf(u);
+            let ce = self.energy_above(
+                model,
+                ws,
+                cloud,
+                &cand_pose,
+                &cq,
+                collisions,
+                threshold,
+                &mut stats.link_evaluations,
+            );
             stats.evaluations += 1;
-            let accept =
-                ce.total >= e.total || rng.next_f32() < libm::expf((ce.total - e.total) / temp);
-            if accept {
+            if let Some(ce) = ce {
+                stats.accepted += 1;
                 pose = cand_pose;
                 q = cq;
                 e = ce;
