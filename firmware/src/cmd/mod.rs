@@ -6,6 +6,7 @@ pub mod bench_perception;
 pub mod cloud;
 pub mod console;
 pub mod demo;
+pub mod eval;
 pub mod grasp;
 #[cfg(feature = "hw")]
 pub mod hw;
