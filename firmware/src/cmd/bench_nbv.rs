@@ -49,15 +49,26 @@ fn median(mut v: Vec<f64>) -> f64 {
     }
 }
 
-fn time<F: FnMut()>(repeat: usize, mut f: F) -> (f64, f64) {
+/// Median and best wall time of `f`, ms; the median thread CPU time goes to
+/// `cpu` (the machine is shared: CPU time is the steadier figure).
+fn time_cpu<F: FnMut()>(repeat: usize, cpu: &mut f64, mut f: F) -> (f64, f64) {
     let mut t = Vec::new();
+    let mut c = Vec::new();
     for _ in 0..repeat.max(1) {
         let s = Instant::now();
+        let sc = cpu_time::ThreadTime::now();
         f();
+        c.push(sc.elapsed().as_secs_f64() * 1e3);
         t.push(s.elapsed().as_secs_f64() * 1e3);
     }
+    *cpu = median(c);
     let best = t.iter().copied().fold(f64::INFINITY, f64::min);
     (median(t), best)
+}
+
+fn time<F: FnMut()>(repeat: usize, f: F) -> (f64, f64) {
+    let mut cpu = 0.0;
+    time_cpu(repeat, &mut cpu, f)
 }
 
 /// Runs `gazegrasp bench nbv`.
@@ -109,7 +120,8 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
     }
     let mut u = [f32::NAN; MAX_VIEWS];
     let mut err = None;
-    let (gain_med, gain_best) = time(a.repeat, || {
+    let mut gain_cpu = f64::NAN;
+    let (gain_med, gain_best) = time_cpu(a.repeat, &mut gain_cpu, || {
         if let Err(e) = backend.utilities(Utility::ObjectGain, all, visited, &mut u) {
             err = Some(e);
         }
@@ -136,8 +148,14 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
         pcoll = Some((t, p));
     }
     let trial_ms = if a.trial {
+        let c = cpu_time::ThreadTime::now();
         let r = run_trial(&TrialSetup::new(scene, seed), &models, |_| {})?;
-        Some((r.trial_ms, r.summary.views_phase1 + r.summary.views_phase2))
+        let cpu = c.elapsed().as_secs_f64() * 1e3;
+        Some((
+            r.trial_ms,
+            r.summary.views_phase1 + r.summary.views_phase2,
+            cpu,
+        ))
     } else {
         None
     };
@@ -149,6 +167,7 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
             "rays_per_view": 160 * 120,
             "decision_ms": gain_med,
             "decision_best_ms": gain_best,
+            "decision_cpu_ms": gain_cpu,
             "best_view": best_view,
             "best_u2": u[best_view],
             "safety_decision_ms": safety.map(|s| s.0),
@@ -156,6 +175,7 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
             "p_collision": pcoll.map(|p| p.1),
             "trial_ms": trial_ms.map(|t| t.0),
             "trial_views": trial_ms.map(|t| t.1),
+            "trial_cpu_ms": trial_ms.map(|t| t.2),
             "octomap_decision_ms": 58_000.0,
         });
         println!("{j}");
@@ -167,7 +187,7 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
             backend.view_count()
         );
         println!(
-            "information-gain decision (Eq 14): median {gain_med:.1} ms, best {gain_best:.1} ms (OctoMap ray casting: ≈ 58 000 ms)"
+            "information-gain decision (Eq 14): median {gain_med:.1} ms, best {gain_best:.1} ms, CPU {gain_cpu:.1} ms (OctoMap ray casting: ≈ 58 000 ms)"
         );
         println!("  best view {best_view}, u2 = {:.5}", u[best_view]);
         match (safety, pcoll) {
@@ -180,8 +200,10 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
             }
             _ => println!("no grasp on this cloud: safety decision not timed"),
         }
-        if let Some((t, n)) = trial_ms {
-            println!("complete trial (nbv, simulator included): {t:.0} ms, {n} views");
+        if let Some((t, n, c)) = trial_ms {
+            println!(
+                "complete trial (nbv, simulator included): {t:.0} ms wall, {c:.0} ms CPU, {n} views"
+            );
         }
     }
     Ok(())
