@@ -5,6 +5,7 @@
 //! outputs per setting. The harness (seeds, plan order, reports) is
 //! [`gazegrasp_firmware::eval`].
 
+use std::io::Write as _;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -328,6 +329,20 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         strategies.len(),
         thresholds.len()
     );
+    // Rows are also appended to DIR/progress.csv as trials finish (in
+    // completion order, which depends on the threads), so a run that is
+    // stopped early still leaves its data; trials.csv is written in plan
+    // order at the end.
+    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    let progress_path = a.out.join("progress.csv");
+    let progress_file = std::sync::Mutex::new(
+        std::fs::File::create(&progress_path)
+            .with_context(|| format!("creating {}", progress_path.display()))?,
+    );
+    if let Ok(mut f) = progress_file.lock() {
+        let head = trials_csv(&[], true);
+        let _ = f.write_all(head.as_bytes());
+    }
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -373,6 +388,12 @@ pub fn run(a: &EvalArgs) -> Result<()> {
                 r.outcome.verdict
             ));
             bar.inc(1);
+            let line = trials_csv(std::slice::from_ref(r), true);
+            if let Ok(mut f) = progress_file.lock() {
+                let _ = f.write_all(line.lines().nth(1).unwrap_or_default().as_bytes());
+                let _ = f.write_all(b"\n");
+                let _ = f.flush();
+            }
         },
     );
     bar.finish_and_clear();
