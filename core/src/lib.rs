@@ -28,9 +28,18 @@
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
+// No panics outside tests: no unwrap/expect/panic!, and no
+// unreachable!/todo!/unimplemented! either (issue 8).
 #![cfg_attr(
     not(test),
-    deny(clippy::unwrap_used, clippy::expect_used, clippy::panic)
+    deny(
+        clippy::unwrap_used,
+        clippy::expect_used,
+        clippy::panic,
+        clippy::unreachable,
+        clippy::todo,
+        clippy::unimplemented
+    )
 )]
 
 pub mod active;

@@ -167,26 +167,49 @@ where
         if let Some(t) = self.controller.poll_timeout() {
             if now >= t {
                 self.controller.handle_timeout(now);
-                if !matches!(
-                    self.controller.state().wait,
-                    gazegrasp_core::controller::Wait::Execution { .. }
-                ) {
-                    if let Busy::Executing { .. } = self.busy {
-                        self.busy = Busy::Idle;
-                    }
-                }
             }
         }
         while let Some(e) = self.controller.poll_event() {
             events.push(e);
         }
-        // A timeout or fault may have abandoned the device's task: follow
-        // the controller's wait.
+        // A timeout, a fault, a stop or a reset may have abandoned the
+        // device's task: follow the controller's wait.
+        self.follow_wait();
         if let Some(cmd) = self.controller.poll_command(now) {
             self.start(now, cmd);
         }
         while let Some(e) = self.controller.poll_event() {
             events.push(e);
+        }
+    }
+
+    /// Drops the device task the controller no longer waits for (its
+    /// deadline passed, the trial failed, was stopped or reset): a move or a
+    /// trajectory is stopped (and the hand holds), a capture forgotten.
+    /// Without this a frame that never comes, or an arm that never arrives,
+    /// would keep the runner busy — and [`Runner::finished`] false — for
+    /// ever after the controller gave up.
+    fn follow_wait(&mut self) {
+        use gazegrasp_core::controller::Wait;
+        let wanted = match (&self.busy, self.controller.state().wait) {
+            (Busy::Idle, _) => true,
+            (Busy::Moving { view }, Wait::Arrival { view: w, .. }) => *view == w,
+            (Busy::Capturing { view }, Wait::Frame { view: w, .. }) => *view == w,
+            (Busy::Executing { grasp, .. }, Wait::Execution { grasp: g, .. }) => *grasp == g,
+            _ => false,
+        };
+        if wanted {
+            return;
+        }
+        match core::mem::replace(&mut self.busy, Busy::Idle) {
+            Busy::Moving { .. } => {
+                let _ = self.arm.stop();
+            }
+            Busy::Executing { .. } => {
+                let _ = self.arm.stop();
+                let _ = self.hand.hold();
+            }
+            Busy::Idle | Busy::Capturing { .. } => {}
         }
     }
 

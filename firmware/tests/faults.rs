@@ -488,6 +488,12 @@ fn capacity_trial(name: &str, caps: Capacities, models: &[Model]) -> Result<Phas
 fn capacity_exhaustion_fails_cleanly_or_stays_safe() {
     let models = models();
     let base = small_setup("coke", 7).capacities;
+    // No map storage at all: refused up front with a typed error.
+    let e = capacity_trial("nodes=0", Capacities { nodes: 0, ..base }, &models).unwrap_err();
+    assert!(e.contains("setup refused: backend"), "{e}");
+    // No cloud storage: every object point is dropped, so no grasp.
+    let p = capacity_trial("cloud=0", Capacities { cloud: 0, ..base }, &models).unwrap();
+    assert_eq!(p, Phase::Failed(FailReason::NoGrasp));
     // The evaluation block of Λc cannot hold the swept region: nothing can
     // be judged safe, so the trial fails for capacity.
     let p = capacity_trial("block=16", Capacities { block: 16, ..base }, &models).unwrap();
@@ -546,5 +552,64 @@ fn capacity_exhaustion_fails_cleanly_or_stays_safe() {
     ] {
         let p = capacity_trial(name, caps, &models).unwrap();
         assert!(p.is_terminal(), "{name}: {p}");
+    }
+}
+
+/// Found by the 256-case run (FAULTS_SEED=1): three dropped frames in a row
+/// failed the trial at 1.8 s, but the runner kept polling the capture that
+/// never came, so the trial only ended at the simulated-time limit. The
+/// same for an arm that never arrives.
+#[test]
+fn a_frame_or_move_that_never_completes_ends_the_trial_promptly() {
+    fn three<F: Copy>(f: F) -> Vec<(u32, F)> {
+        vec![(0, f), (1, f), (2, f)]
+    }
+    let models = models();
+    let cases = [
+        (
+            FaultPlan {
+                camera: FaultSpec {
+                    rates: Vec::new(),
+                    script: three(CameraFault::Drop),
+                },
+                ..FaultPlan::none()
+            },
+            FailReason::CameraFault,
+        ),
+        (
+            FaultPlan {
+                arm: FaultSpec {
+                    rates: Vec::new(),
+                    script: three(ArmFault::Stall),
+                },
+                ..FaultPlan::none()
+            },
+            FailReason::ArmFault,
+        ),
+    ];
+    for (plan, reason) in cases {
+        let mut setup = small_setup("coke", 553);
+        setup.faults = Some(plan);
+        let c = setup.controller;
+        let tries = c.device_retries as u32 + 1;
+        let mut watch = Watch::new(c.alpha, Vec::new());
+        let report = run_trial_observed(&setup, &models, &mut watch).expect("trial");
+        check_trial(&setup, &report, &watch).unwrap();
+        assert_eq!(report.summary.phase, Phase::Failed(reason));
+        // Every attempt waits out its deadline, and then the trial is over
+        // (before the fix: at the 4 h limit).
+        let per_try = match reason {
+            FailReason::CameraFault => c.capture_timeout,
+            _ => c.move_timeout,
+        };
+        let tick = gazegrasp_firmware::trial::TICK;
+        assert!(report.sim_time >= per_try * tries, "{:?}", report.sim_time);
+        // One view's worth: the move there, then the failing attempts.
+        assert!(
+            report.sim_time <= (c.move_timeout + c.capture_timeout + tick * 4) * tries,
+            "{reason}: {:?}",
+            report.sim_time
+        );
+        assert_eq!(report.injected.len(), 3);
     }
 }

@@ -166,7 +166,9 @@ impl<'a> QueryDensity<'a> {
                 continue;
             }
             let mut pick = rng.next_f32() * wsum;
-            let mut chosen = &model.kernels[model.kernels.len() - 1];
+            let Some(mut chosen) = model.kernels.last() else {
+                continue;
+            };
             for k in &model.kernels {
                 let d = (k.k1 - k1) * (k.k1 - k1) + (k.k2 - k2) * (k.k2 - k2);
                 pick -= k.weight * libm::expf(-d * inv2s2);

@@ -85,7 +85,7 @@ pub struct SpatialIndex<'a> {
 impl<'a> SpatialIndex<'a> {
     /// A reasonable `starts` length for `n` points: 4n + 1 cells, at least 4097.
     pub fn starts_len_for(n: usize) -> usize {
-        n.saturating_mul(4).max(4096) + 1
+        n.saturating_mul(4).max(4096).saturating_add(1)
     }
 
     /// Indexes `points` (iterated twice; non-finite points are skipped) with
@@ -388,6 +388,14 @@ mod tests {
     use crate::rng::Prng;
     use std::vec;
     use std::vec::Vec;
+
+    #[test]
+    fn starts_len_saturates_instead_of_overflowing() {
+        assert_eq!(SpatialIndex::starts_len_for(0), 4097);
+        assert_eq!(SpatialIndex::starts_len_for(2000), 8001);
+        assert_eq!(SpatialIndex::starts_len_for(usize::MAX / 4 + 1), usize::MAX);
+        assert_eq!(SpatialIndex::starts_len_for(usize::MAX), usize::MAX);
+    }
 
     fn random_points(n: usize, seed: u64) -> Vec<Vec3> {
         let mut r = Prng::new(seed);
