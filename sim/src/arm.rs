@@ -52,6 +52,12 @@ impl SimClock {
     pub fn set(&self, t: Instant) {
         self.0.fetch_max(t.as_micros(), Ordering::SeqCst);
     }
+
+    /// Puts the clock at `t`, backward too: only for resuming a whole
+    /// simulated rig from a checkpoint, when every device is idle.
+    pub fn rewind(&self, t: Instant) {
+        self.0.store(t.as_micros(), Ordering::SeqCst);
+    }
 }
 
 impl hal_time::ErrorType for SimClock {
@@ -330,6 +336,22 @@ impl SimArm {
     pub fn camera_pose(&self) -> Pose {
         let now = self.clock.now();
         self.with_state(|s| s.pose_at(now))
+    }
+
+    /// True while a motion is planned or has not settled.
+    pub fn is_moving(&self) -> bool {
+        !self.has_arrived()
+    }
+
+    /// Puts the arm at rest with the camera at `pose` now (resuming from a
+    /// checkpoint).
+    pub fn place(&mut self, pose: Pose) {
+        let now = self.clock.now();
+        self.with_state(|s| {
+            s.rest = pose;
+            s.segments.clear();
+            s.settle_until = now;
+        });
     }
 
     /// Stops at the current pose.
