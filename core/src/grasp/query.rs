@@ -255,7 +255,9 @@ impl<'a> QueryDensity<'a> {
                 continue;
             }
             let mut pick = rng.next_f32() * wsum;
-            let mut chosen = &model.kernels[model.kernels.len() - 1];
+            let Some(mut chosen) = model.kernels.last() else {
+                continue;
+            };
             for (k, w) in model.kernels.iter().zip(wk.iter()) {
                 pick -= *w;
                 if pick <= 0.0 {
