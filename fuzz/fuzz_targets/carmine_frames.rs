@@ -22,21 +22,19 @@
 //! successor that arrives twice, leaves an in-sequence header intact: that
 //! cannot be detected without a checksum).
 //!
-//! Known hole (reported, not fixed here): an *end* packet cut short is
-//! decoded at once and swallows the start of the next frame, which comes
-//! out inside a frame marked complete. `CUT_END_PACKETS` turns those cuts
-//! on; it is off so the target keeps looking for other bugs.
+//! End packets are cut too: the assembler stages them like the others and
+//! settles the frame at the next header. At the end of the stream the
+//! last end packet has no successor to vouch for it; a cut packet whose
+//! declared length reaches exactly the end of the stream is the one case
+//! left undetectable, and also outside the content oracles.
 #![no_main]
 
 use gazegrasp_hal::carmine::encode::{encode_shifts, write_frame_packets};
 use gazegrasp_hal::carmine::format::DepthFormat;
 use gazegrasp_hal::carmine::frame::{FrameAssembler, IncompletePolicy};
-use gazegrasp_hal::carmine::packet::{HEADER_LEN, PacketHeader, PacketParser, TYPE_DEPTH_END};
+use gazegrasp_hal::carmine::packet::{HEADER_LEN, PacketHeader, PacketParser};
 use libfuzzer_sys::arbitrary::{self, Arbitrary};
 use libfuzzer_sys::fuzz_target;
-
-/// Cut end packets short too (the known hole above).
-const CUT_END_PACKETS: bool = false;
 
 const W: usize = 8;
 const H: usize = 6;
@@ -87,6 +85,8 @@ struct Segment {
     /// Type and id of a depth packet's header.
     depth: Option<(u16, u16)>,
     cut: bool,
+    /// Length the header declares.
+    declared: usize,
 }
 
 fn frame_pixels(k: usize) -> Vec<u16> {
@@ -129,6 +129,7 @@ fuzz_target!(|inp: Input| {
                 bytes: rest[..size].to_vec(),
                 depth: Some((kind, pid)),
                 cut: false,
+                declared: size,
             });
             rest = &rest[size..];
         }
@@ -157,11 +158,9 @@ fuzz_target!(|inp: Input| {
             }
             Fault::Cut(k, cut) => {
                 let p = &mut segs[at(*k)];
-                if CUT_END_PACKETS || !matches!(p.depth, Some((TYPE_DEPTH_END, _))) {
-                    let cut = (*cut as usize).min(p.bytes.len());
-                    p.bytes.truncate(p.bytes.len() - cut);
-                    p.cut |= cut > 0;
-                }
+                let cut = (*cut as usize).min(p.bytes.len());
+                p.bytes.truncate(p.bytes.len() - cut);
+                p.cut |= cut > 0;
             }
             Fault::Renumber(k, bit) => {
                 let p = &mut segs[at(*k)];
@@ -178,6 +177,7 @@ fuzz_target!(|inp: Input| {
                 segs.insert(
                     at(*k),
                     Segment {
+                        declared: g.len(),
                         bytes: g,
                         depth: None,
                         cut: false,
@@ -203,6 +203,7 @@ fuzz_target!(|inp: Input| {
                 segs.insert(
                     at(*k),
                     Segment {
+                        declared: p.len(),
                         bytes: p,
                         depth: None,
                         cut: false,
@@ -230,54 +231,69 @@ fuzz_target!(|inp: Input| {
                 _ => true,
             });
     let stream: Vec<u8> = segs.iter().flat_map(|s| s.bytes.iter().copied()).collect();
+    // A cut packet whose declared length ends exactly at the end of the
+    // stream: nothing after it can expose the cut.
+    let mut offset = 0;
+    let strict = strict
+        && segs.iter().all(|s| {
+            let start = offset;
+            offset += s.bytes.len();
+            !(s.cut && s.depth.is_some() && start + s.declared == stream.len())
+        });
 
     let mut parser = PacketParser::new((STAGE + HEADER_LEN) as u16);
     let mut asm: FrameAssembler<Vec<u16>, STAGE> =
         FrameAssembler::new(vec![0u16; PIXELS], format, policy);
     let mut delivered = 0usize;
     let mut last_source: Option<usize> = None;
+    let mut check = |asm: &mut FrameAssembler<Vec<u16>, STAGE>| {
+        let Some(f) = asm.take_ready() else {
+            return;
+        };
+        delivered += 1;
+        assert!(f.pixels_decoded <= PIXELS);
+        assert!(f.complete || policy == IncompletePolicy::Deliver);
+        let got = asm.shifts();
+        if !strict {
+            return;
+        }
+        // The sent frames this one can be part of.
+        let sources: Vec<usize> = (0..nframes)
+            .filter(|&k| got.iter().zip(&sent[k]).all(|(&g, &s)| g == 0 || g == s))
+            .collect();
+        assert!(
+            !sources.is_empty(),
+            "frame {f:?} mixes frames or misplaces pixels: {got:?}\n{:?}",
+            asm.stats()
+        );
+        if f.complete {
+            assert!(
+                sources.iter().any(|&k| got == &sent[k][..]),
+                "complete frame {f:?} is not a sent frame: {got:?}"
+            );
+        }
+        // All-zero frames could come from anywhere; the others are in order.
+        if got.iter().any(|&g| g != 0) {
+            let k = sources[0];
+            assert!(
+                last_source.is_none_or(|l| k > l),
+                "frame {k} delivered after frame {last_source:?}"
+            );
+            last_source = Some(k);
+        }
+    };
     for c in stream.chunks((inp.chunk as usize).max(1)) {
         let mut c = c;
         while !c.is_empty() {
             let used = parser.feed(c, &mut asm);
             assert!(used > 0 && used <= c.len());
             c = &c[used..];
-            let Some(f) = asm.take_ready() else {
-                continue;
-            };
-            delivered += 1;
-            assert!(f.pixels_decoded <= PIXELS);
-            assert!(f.complete || policy == IncompletePolicy::Deliver);
-            let got = asm.shifts();
-            if !strict {
-                continue;
-            }
-            // The sent frames this one can be part of.
-            let sources: Vec<usize> = (0..nframes)
-                .filter(|&k| got.iter().zip(&sent[k]).all(|(&g, &s)| g == 0 || g == s))
-                .collect();
-            assert!(
-                !sources.is_empty(),
-                "frame {f:?} mixes frames or misplaces pixels: {got:?}\n{:?}",
-                asm.stats()
-            );
-            if f.complete {
-                assert!(
-                    sources.iter().any(|&k| got == &sent[k][..]),
-                    "complete frame {f:?} is not a sent frame: {got:?}"
-                );
-            }
-            // All-zero frames could come from anywhere; the others are in order.
-            if got.iter().any(|&g| g != 0) {
-                let k = sources[0];
-                assert!(
-                    last_source.is_none_or(|l| k > l),
-                    "frame {k} delivered after frame {last_source:?}"
-                );
-                last_source = Some(k);
-            }
+            check(&mut asm);
         }
     }
+    asm.end_of_stream(parser.at_packet_boundary());
+    check(&mut asm);
+    assert!(!asm.frame_waiting());
     let st = asm.stats();
     assert_eq!(
         (st.frames_complete + st.frames_incomplete) as usize,

@@ -90,6 +90,14 @@ fuzz_target!(|inp: Input| {
             }
         }
     }
+    // The stream ends right after the end packet: no header follows to
+    // validate it, the parser's boundary does.
+    assert!(frame.is_none(), "delivered before its end was validated");
+    assert!(parser.at_packet_boundary());
+    asm.end_of_stream(true);
+    if let Some(f) = asm.take_ready() {
+        frame = Some((f, asm.shifts().to_vec()));
+    }
     let (f, got) = frame.expect("the frame was delivered");
     assert!(f.complete, "{:?}", asm.stats());
     assert_eq!(f.index, 1);

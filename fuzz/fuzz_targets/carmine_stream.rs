@@ -78,6 +78,15 @@ fuzz_target!(|data: &[u8]| {
             }
         }
     }
+    asm.end_of_stream(parser.at_packet_boundary());
+    assert!(!asm.frame_waiting());
+    if let Some(f) = asm.take_ready() {
+        delivered += 1;
+        assert!(f.index >= last_index, "frame index went back");
+        assert!(f.pixels_decoded <= pixels);
+        assert!(f.complete || policy == IncompletePolicy::Deliver);
+        assert!(asm.shifts()[f.pixels_decoded..].iter().all(|&v| v == 0));
+    }
     let st = asm.stats();
     assert_eq!(st.frames_complete + st.frames_incomplete, delivered);
     let ps = parser.stats();

@@ -472,6 +472,45 @@ fn truncated_packet_is_not_delivered_complete() {
 }
 
 #[test]
+fn cut_end_packet_never_delivers_a_mixed_frame() {
+    // Frame 2's end packet loses its last 2 bytes (one pixel); its declared
+    // length then takes the magic of frame 3's start packet as that pixel.
+    // The pixel count is right, so only the missing header after it tells.
+    let f = DepthFormat::Uncompressed16;
+    let mut p = stream(f, 4);
+    let per_frame = p.len() / 4;
+    let end = &mut p[2 * per_frame - 1];
+    assert_eq!(u16::from_le_bytes([end[2], end[3]]), 0x7500);
+    end.truncate(end.len() - 2);
+    for policy in [IncompletePolicy::Deliver, IncompletePolicy::Drop] {
+        let (frames, stats) = capture_all(&flat(&p), f, policy);
+        // Frame ids count start packets (frame 3's is lost): tell the frames
+        // apart by their timestamps.
+        let sent = |m: &FrameMeta| {
+            (0..4)
+                .find(|&k| m.device_time_us == (k as u64 + 1) * 2_000_000 / 60)
+                .unwrap()
+        };
+        for (meta, depth) in &frames {
+            let k = sent(meta);
+            if meta.complete {
+                assert_eq!(depth, &depth_of(k), "complete frame {k} is its own");
+            } else {
+                assert_eq!(k, 1);
+                assert_not_mixed(depth, k);
+                assert_eq!(depth[N - 1], 0, "the swallowed pixel is not kept");
+            }
+        }
+        let got: Vec<(usize, bool)> = frames.iter().map(|(m, _)| (sent(m), m.complete)).collect();
+        match policy {
+            IncompletePolicy::Deliver => assert_eq!(got, [(0, true), (1, false), (3, true)]),
+            IncompletePolicy::Drop => assert_eq!(got, [(0, true), (3, true)]),
+        }
+        assert_eq!(stats.stream.sequence_gaps, 1, "frame 3's start packet");
+    }
+}
+
+#[test]
 fn lost_end_or_start_packet_drops_only_that_frame() {
     let f = DepthFormat::Packed12;
     let p = stream(f, 3);
@@ -641,15 +680,16 @@ fn corrupted_streams_never_mix_frames() {
         let mut rng = Prng::new(1000 + seed);
         let mut bytes = clean.clone();
         // A corrupted size field can swallow up to `MAX_PACKET` bytes after
-        // the flip, so a frame counts as untouched when no flip lies in it
-        // or in the `MAX_PACKET` bytes before it.
+        // the flip, so a frame counts as untouched when no flip lies in it,
+        // in the `MAX_PACKET` bytes before it, or in the header after it
+        // (the one that vouches for its end packet).
         const MAX_PACKET: usize = 100;
         let mut untouched = [true; 6];
         for _ in 0..3 {
             let i = rng.below(bytes.len() as u32) as usize;
             bytes[i] ^= 1 << rng.below(8);
             for (k, r) in frame_ranges.iter().enumerate() {
-                if i < r.end && i + MAX_PACKET >= r.start {
+                if i < r.end + 12 && i + MAX_PACKET >= r.start {
                     untouched[k] = false;
                 }
             }

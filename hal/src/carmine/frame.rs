@@ -14,13 +14,17 @@
 //!
 //! A transfer cut short makes the parser read the next packet's header as
 //! payload, so a packet's data is only trusted once the *next* header
-//! arrives in sequence: start and buffer packets are staged (up to `P`
-//! bytes) and decoded when their successor validates them, discarded when a
-//! gap follows. The end packet is decoded at once; bytes it swallowed would
-//! overrun the frame, which marks it incomplete. At its end
-//! packet a corrupt or short frame is delivered marked incomplete, or
-//! dropped, as configured; a frame whose end packet never comes (the next
-//! start packet arrives first) is always dropped.
+//! arrives in sequence: every depth packet — start, buffer and end alike —
+//! is staged (up to `P` bytes) and decoded when its successor validates it,
+//! discarded when a gap follows. A frame is therefore ready when the header
+//! after its end packet arrives (the next frame's start packet, a blanking
+//! interval later on a live stream); a gap there delivers it without the end
+//! packet's pixels, marked incomplete. When the stream ends,
+//! [`FrameAssembler::end_of_stream`] settles a frame still waiting: its end
+//! packet is taken only if the parser stopped exactly at a packet boundary.
+//! A corrupt or short frame is delivered marked incomplete, or dropped, as
+//! configured; a frame whose end packet never comes (the next start packet
+//! arrives first) is always dropped.
 
 use super::format::{DepthFormat, ShiftDecoder, ShiftSink};
 use super::packet::{PacketHandler, PacketHeader, TYPE_DEPTH_END, TYPE_DEPTH_START};
@@ -105,6 +109,14 @@ pub struct FrameAssembler<B, const P: usize = DEFAULT_STAGING> {
     state: FrameState,
     /// Whether the packet being received is to be decoded.
     accept_data: bool,
+    /// The frame's end packet has arrived; its staged data waits for the
+    /// next header to validate it.
+    end_pending: bool,
+    /// Device ticks of the end packet.
+    end_ts: u32,
+    /// The last depth header was a start packet: none of its frame's data
+    /// is committed yet.
+    fresh_start: bool,
     /// Type of the packet being received.
     current_kind: u16,
     current_ts: u32,
@@ -131,6 +143,9 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> FrameAssembler<B, P> {
             policy,
             state: FrameState::Idle,
             accept_data: false,
+            end_pending: false,
+            end_ts: 0,
+            fresh_start: false,
             current_kind: 0,
             current_ts: 0,
             last_id: None,
@@ -153,6 +168,17 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> FrameAssembler<B, P> {
         self.frames_started
     }
 
+    /// The start index a capture requested now must exceed to be fresh:
+    /// [`FrameAssembler::frames_started`], less the frame whose start packet
+    /// is the last header seen (none of its data is committed; its header is
+    /// what settled the frame before it, so a consumer asking right after
+    /// that frame gets the next one).
+    pub fn capture_mark(&self) -> u32 {
+        self.frames_started.wrapping_sub(u32::from(
+            self.fresh_start && self.state != FrameState::Idle,
+        ))
+    }
+
     /// Takes the frame that is ready, if any; its shifts are in
     /// [`FrameAssembler::shifts`] until more data is fed.
     pub fn take_ready(&mut self) -> Option<AssembledFrame> {
@@ -170,18 +196,50 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> FrameAssembler<B, P> {
         self.staged_len = 0;
         self.state = FrameState::Idle;
         self.accept_data = false;
+        self.end_pending = false;
+        self.fresh_start = false;
         self.last_id = None;
         self.ready = None;
     }
 
-    /// Decodes bytes into the frame.
-    fn decode(&mut self, start: usize, len: usize, from_stage: bool, chunk: &[u8]) {
+    /// True while a frame's end packet has arrived but not yet been
+    /// validated by the header after it.
+    pub fn frame_waiting(&self) -> bool {
+        self.end_pending
+    }
+
+    /// The stream ended (the source disconnected or the recording is over).
+    /// A frame waiting for its end packet's validation is settled:
+    /// `at_boundary` is the parser's word that the stream stopped exactly
+    /// where the end packet's declared length did (no partial packet, no
+    /// skipped bytes after it, see
+    /// [`super::packet::PacketParser::at_packet_boundary`]); then the end
+    /// packet is taken as it is, the one case no header can vouch for.
+    /// Otherwise its data is discarded and the frame is incomplete. A frame
+    /// still short of its end packet is dropped. Afterwards the frame, if
+    /// delivered, is in [`FrameAssembler::take_ready`].
+    pub fn end_of_stream(&mut self, at_boundary: bool) {
+        if self.end_pending {
+            if at_boundary {
+                self.commit_staged();
+            } else {
+                self.mark_corrupt();
+            }
+            self.finish_frame();
+        } else if matches!(self.state, FrameState::InFrame { .. }) {
+            self.stats.frames_dropped += 1;
+        }
+        self.staged_len = 0;
+        self.state = FrameState::Idle;
+        self.accept_data = false;
+        self.current_kind = 0;
+    }
+
+    /// Decodes the first `len` staged bytes into the frame.
+    fn decode_staged(&mut self, len: usize) {
         let mut sink = ShiftSink::new(self.shifts.as_mut(), self.decoded);
-        if from_stage {
-            self.decoder
-                .feed(&self.staged[start..start + len], &mut sink);
-        } else {
-            self.decoder.feed(chunk, &mut sink);
+        if let Some(bytes) = self.staged.get(..len) {
+            self.decoder.feed(bytes, &mut sink);
         }
         self.decoded = sink.pos();
         let overflow = sink.overflow();
@@ -200,7 +258,7 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> FrameAssembler<B, P> {
     fn commit_staged(&mut self) {
         let len = core::mem::take(&mut self.staged_len);
         if len > 0 && matches!(self.state, FrameState::InFrame { corrupt: false, .. }) {
-            self.decode(0, len, true, &[]);
+            self.decode_staged(len);
         }
     }
 
@@ -226,6 +284,7 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> FrameAssembler<B, P> {
     }
 
     fn finish_frame(&mut self) {
+        self.end_pending = false;
         let FrameState::InFrame { corrupt, overran } = self.state else {
             return;
         };
@@ -233,7 +292,7 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> FrameAssembler<B, P> {
         self.accept_data = false;
         let complete =
             !corrupt && !overran && self.decoded == self.pixels && self.decoder.at_boundary();
-        let ticks = self.unwrap_ticks(self.current_ts);
+        let ticks = self.unwrap_ticks(self.end_ts);
         if !complete && self.policy == IncompletePolicy::Drop {
             self.stats.frames_dropped += 1;
             return;
@@ -286,7 +345,13 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> PacketHandler for FrameAsse
             }
         }
         // In sequence (or the first packet seen): the staged packet is good.
+        self.fresh_start = false;
         self.commit_staged();
+        if self.end_pending {
+            // The header after the end packet: the frame is settled (a
+            // gap just above made it incomplete, without the end's data).
+            self.finish_frame();
+        }
         self.last_id = Some(h.packet_id);
         self.current_kind = h.kind;
         self.current_ts = h.timestamp;
@@ -296,6 +361,7 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> PacketHandler for FrameAsse
                 self.stats.frames_dropped += 1;
             }
             self.frames_started = self.frames_started.wrapping_add(1);
+            self.fresh_start = true;
             self.decoder.reset();
             self.decoded = 0;
             self.state = FrameState::InFrame {
@@ -311,10 +377,6 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> PacketHandler for FrameAsse
 
     fn packet_data(&mut self, chunk: &[u8]) {
         if !self.accept_data {
-            return;
-        }
-        if self.current_kind == TYPE_DEPTH_END {
-            self.decode(0, 0, false, chunk);
             return;
         }
         match self
@@ -336,18 +398,20 @@ impl<B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> PacketHandler for FrameAsse
     fn packet_end(&mut self) -> bool {
         let kind = core::mem::take(&mut self.current_kind);
         self.accept_data = false;
-        if kind == TYPE_DEPTH_END {
-            self.finish_frame();
-            return self.ready.is_some();
+        if kind == TYPE_DEPTH_END && matches!(self.state, FrameState::InFrame { .. }) {
+            self.end_pending = true;
+            self.end_ts = self.current_ts;
         }
-        false
+        // A frame settled by this packet's header is ready: stop the parser
+        // before the next header commits more data into the buffer.
+        self.ready.is_some()
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::super::encode::{encode_shifts, write_frame_packets};
-    use super::super::packet::PacketParser;
+    use super::super::packet::{HEADER_LEN, PacketParser};
     use super::*;
 
     /// Feeds `wire` to an assembler of `n` pixels; the frames delivered.
@@ -358,16 +422,88 @@ mod tests {
         let mut parser = PacketParser::new(76);
         let mut out = heapless::Vec::new();
         let mut rest = wire;
-        while !rest.is_empty() {
-            let used = parser.feed(rest, &mut asm);
-            rest = &rest[used..];
+        let take = |asm: &mut FrameAssembler<&mut [u16], 64>,
+                    out: &mut heapless::Vec<AssembledFrame, 4>| {
             if let Some(f) = asm.take_ready() {
                 let k = f.pixels_decoded;
                 assert_eq!(&asm.shifts()[..k], &vals(n)[..k]);
                 out.push(f).unwrap();
             }
+        };
+        while !rest.is_empty() {
+            let used = parser.feed(rest, &mut asm);
+            rest = &rest[used..];
+            take(&mut asm, &mut out);
         }
+        asm.end_of_stream(parser.at_packet_boundary());
+        take(&mut asm, &mut out);
         out
+    }
+
+    #[test]
+    fn a_frame_is_ready_at_the_header_after_its_end_packet() {
+        let format = DepthFormat::Uncompressed16;
+        let n = 8;
+        let mut payload = [0u8; 64];
+        let len = encode_shifts(format, &vals(n), &mut payload).unwrap();
+        let mut wire = [0u8; 256];
+        let a = write_frame_packets(&payload[..len], 9, 0, 6, &mut wire).unwrap();
+        let b = write_frame_packets(&payload[..len], a.next_id, 5, 6, &mut wire[a.len..]).unwrap();
+        let mut buf = [0u16; 8];
+        let mut asm: FrameAssembler<&mut [u16], 64> =
+            FrameAssembler::new(&mut buf[..], format, IncompletePolicy::Deliver);
+        let mut parser = PacketParser::new(76);
+        // The whole first frame: waiting, not ready.
+        let mut rest = &wire[..a.len];
+        while !rest.is_empty() {
+            let used = parser.feed(rest, &mut asm);
+            rest = &rest[used..];
+            assert!(asm.take_ready().is_none());
+        }
+        assert!(asm.frame_waiting() && parser.at_packet_boundary());
+        assert_eq!(asm.capture_mark(), 1);
+        // The next start packet's header settles it; the parser stops at the
+        // end of that packet so the frame can be taken.
+        let used = parser.feed(&wire[a.len..a.len + b.len], &mut asm);
+        assert_eq!(used, HEADER_LEN + 6, "stopped after the start packet");
+        let f = asm.take_ready().expect("settled by the next header");
+        assert!(f.complete && f.index == 1 && f.pixels_decoded == n);
+        assert_eq!(asm.shifts(), &vals(n)[..]);
+        // A capture asked for now is served by the frame just started.
+        assert_eq!((asm.frames_started(), asm.capture_mark()), (2, 1));
+        // Cut short by a stream that stops inside a packet: the frame
+        // waiting loses its end packet's data.
+        let mut rest = &wire[a.len + used..a.len + b.len - 3];
+        while !rest.is_empty() {
+            let k = parser.feed(rest, &mut asm);
+            rest = &rest[k..];
+        }
+        assert!(!parser.at_packet_boundary());
+        asm.end_of_stream(parser.at_packet_boundary());
+        assert_eq!(asm.take_ready(), None, "frame 2's end packet never ended");
+        assert_eq!(asm.stats().frames_dropped, 1);
+    }
+
+    #[test]
+    fn a_cut_end_packet_never_passes_the_next_frame_for_its_own() {
+        // The end packet loses 4 bytes (2 pixels) and its declared length
+        // swallows the next start packet's first 4 header bytes: the same
+        // pixel count, so only the missing header can tell.
+        let format = DepthFormat::Uncompressed16;
+        let n = 8;
+        let mut payload = [0u8; 64];
+        let len = encode_shifts(format, &vals(n), &mut payload).unwrap();
+        let mut one = [0u8; 128];
+        let a = write_frame_packets(&payload[..len], 9, 0, 6, &mut one).unwrap();
+        let mut two = [0u8; 128];
+        let b = write_frame_packets(&payload[..len], a.next_id, 5, 6, &mut two).unwrap();
+        let mut wire: heapless::Vec<u8, 256> = heapless::Vec::new();
+        wire.extend_from_slice(&one[..a.len - 4]).unwrap();
+        wire.extend_from_slice(&two[..b.len]).unwrap();
+        let got = frames(&wire, n, format);
+        assert!(got.iter().all(|f| !f.complete), "{got:?}");
+        assert_eq!(got.len(), 1, "frame 1 incomplete, frame 2 lost its start");
+        assert_eq!(got[0].pixels_decoded, 6, "everything before the end packet");
     }
 
     fn vals(n: usize) -> heapless::Vec<u16, 32> {

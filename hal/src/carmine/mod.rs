@@ -232,6 +232,28 @@ impl<S: PacketSource, B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> Carmine<S,
         &mut self.source
     }
 
+    /// Takes the assembler's ready frame: converted into `buf` when it
+    /// answers the request, counted as skipped otherwise.
+    fn deliver_ready(&mut self, buf: &mut [u16]) -> Option<FrameMeta> {
+        let frame = self.assembler.take_ready()?;
+        match self.request {
+            Some(after) if frame.index.wrapping_sub(after) as i32 > 0 => {
+                self.request = None;
+                self.table.convert(self.assembler.shifts(), buf);
+                Some(FrameMeta {
+                    intrinsics: self.config.intrinsics,
+                    frame_id: frame.index,
+                    device_time_us: self.micros(frame.device_ticks),
+                    complete: frame.complete,
+                })
+            }
+            _ => {
+                self.skipped += 1;
+                None
+            }
+        }
+    }
+
     fn micros(&self, ticks: u64) -> u64 {
         (ticks as u128 * 1_000_000 / self.config.device_clock_hz as u128) as u64
     }
@@ -249,7 +271,7 @@ impl<S: PacketSource, B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> DepthCamer
     }
 
     fn start_capture(&mut self) -> Result<(), Self::Error> {
-        self.request = Some(self.assembler.frames_started());
+        self.request = Some(self.assembler.capture_mark());
         Ok(())
     }
 
@@ -264,12 +286,23 @@ impl<S: PacketSource, B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> DepthCamer
         for _ in 0..self.config.reads_per_poll.max(1) {
             if self.rx_pos >= self.rx_len {
                 self.rx_pos = 0;
-                self.rx_len = self
-                    .source
-                    .poll_read(&mut self.rx)
-                    .map_err(CarmineError::Source)?;
-                if self.rx_len == 0 {
-                    return Ok(None);
+                self.rx_len = 0;
+                match self.source.poll_read(&mut self.rx) {
+                    Ok(0) => return Ok(None),
+                    Ok(n) => self.rx_len = n.min(RX_LEN),
+                    Err(e) => {
+                        // The stream is over: a frame waiting for the header
+                        // after its end packet is settled now (once; later
+                        // polls see nothing waiting and report the error).
+                        if e == SourceError::Disconnected && self.assembler.frame_waiting() {
+                            self.assembler
+                                .end_of_stream(self.parser.at_packet_boundary());
+                            if let Some(meta) = self.deliver_ready(buf) {
+                                return Ok(Some(meta));
+                            }
+                        }
+                        return Err(CarmineError::Source(e));
+                    }
                 }
             }
             // Feed until a frame is ready or the chunk is used up.
@@ -278,21 +311,8 @@ impl<S: PacketSource, B: AsMut<[u16]> + AsRef<[u16]>, const P: usize> DepthCamer
                     .parser
                     .feed(&self.rx[self.rx_pos..self.rx_len], &mut self.assembler);
                 self.rx_pos += used;
-                let Some(frame) = self.assembler.take_ready() else {
-                    continue;
-                };
-                match self.request {
-                    Some(after) if frame.index.wrapping_sub(after) as i32 > 0 => {
-                        self.request = None;
-                        self.table.convert(self.assembler.shifts(), buf);
-                        return Ok(Some(FrameMeta {
-                            intrinsics: self.config.intrinsics,
-                            frame_id: frame.index,
-                            device_time_us: self.micros(frame.device_ticks),
-                            complete: frame.complete,
-                        }));
-                    }
-                    _ => self.skipped += 1,
+                if let Some(meta) = self.deliver_ready(buf) {
+                    return Ok(Some(meta));
                 }
             }
         }

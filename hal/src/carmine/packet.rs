@@ -143,6 +143,8 @@ pub struct PacketParser {
     state: ParseState,
     header: [u8; HEADER_LEN],
     max_packet: u16,
+    /// No byte skipped, no header rejected since the last packet ended.
+    clean: bool,
     stats: ParserStats,
 }
 
@@ -154,6 +156,7 @@ impl PacketParser {
             state: ParseState::Magic(false),
             header: [0; HEADER_LEN],
             max_packet,
+            clean: true,
             stats: ParserStats {
                 packets: 0,
                 bad_headers: 0,
@@ -170,6 +173,15 @@ impl PacketParser {
     /// Forgets any partial packet (after a transport restart).
     pub fn reset(&mut self) {
         self.state = ParseState::Magic(false);
+        self.clean = true;
+    }
+
+    /// True when the bytes fed so far end exactly where a packet ended: no
+    /// partial header or payload, and nothing skipped after it. What the
+    /// frame assembler needs to trust a last end packet at the end of a
+    /// stream ([`super::frame::FrameAssembler::end_of_stream`]).
+    pub fn at_packet_boundary(&self) -> bool {
+        self.clean && self.state == ParseState::Magic(false)
     }
 
     /// Feeds bytes; returns how many were consumed (all of them unless the
@@ -190,6 +202,7 @@ impl PacketParser {
                         if seen_first {
                             self.stats.skipped_bytes += 1;
                         }
+                        self.clean = false;
                         if b == m0 {
                             self.state = ParseState::Magic(true);
                         } else {
@@ -213,6 +226,7 @@ impl PacketParser {
                             handler.packet_start(&h);
                             if h.payload_len == 0 {
                                 self.state = ParseState::Magic(false);
+                                self.clean = true;
                                 if handler.packet_end() {
                                     return i;
                                 }
@@ -222,6 +236,7 @@ impl PacketParser {
                         }
                         Err(_) => {
                             self.stats.bad_headers += 1;
+                            self.clean = false;
                             self.state = ParseState::Magic(false);
                         }
                     }
@@ -232,6 +247,7 @@ impl PacketParser {
                     i += take;
                     if take == left {
                         self.state = ParseState::Magic(false);
+                        self.clean = true;
                         if handler.packet_end() {
                             return i;
                         }
