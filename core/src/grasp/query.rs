@@ -419,10 +419,16 @@ const LANE_INDEX: [f32; LANES] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
 
 impl BlockQuery {
     /// Adds the terms of lanes `[lo, hi)` of one block to `acc`, lane by lane
-    /// and without branches (so it compiles to SIMD where there is some).
+    /// and without branches inside a pass (so each compiles to SIMD where
+    /// there is some). The exponents come first; a block none of whose
+    /// lanes is inside the cut-offs skips the exponentials (most blocks of a
+    /// ball: far in orientation or beyond the radius). The sums are the same
+    /// either way, bit for bit: a skipped lane would add +0.
     #[inline(always)]
     fn add_block(&self, blk: &[QueryKernel; LANES], lo: f32, hi: f32, acc: &mut [f32; LANES]) {
         let [px, py, pz, qx, qy, qz, qw, w] = blk;
+        let mut ex = [0.0f32; LANES];
+        let mut inside = [false; LANES];
         for l in 0..LANES {
             let dx = px.lanes[l] - self.x[0];
             let dy = py.lanes[l] - self.x[1];
@@ -433,11 +439,16 @@ impl BlockQuery {
                 + self.q[2] * qz.lanes[l]
                 + self.q[3] * qw.lanes[l])
                 .abs();
-            let ex = self.kappa * (dot - 1.0) - d2 * self.inv2s2;
-            let v = w.lanes[l] * fastexp::exp_lane(ex);
+            ex[l] = self.kappa * (dot - 1.0) - d2 * self.inv2s2;
             let li = LANE_INDEX[l];
-            let inside = (li >= lo) & (li < hi) & (d2 < self.r2) & (ex > NEGLIGIBLE_EXPONENT);
-            acc[l] += if inside { v } else { 0.0 };
+            inside[l] = (li >= lo) & (li < hi) & (d2 < self.r2) & (ex[l] > NEGLIGIBLE_EXPONENT);
+        }
+        if !inside.iter().fold(false, |a, &b| a | b) {
+            return;
+        }
+        for l in 0..LANES {
+            let v = w.lanes[l] * fastexp::exp_lane(ex[l]);
+            acc[l] += if inside[l] { v } else { 0.0 };
         }
     }
 }
