@@ -11,6 +11,13 @@
 //! [`CarmineConfig::reads_per_poll`] chunks per [`DepthCamera::poll_capture`]
 //! call, so each call is bounded work.
 //!
+//! A frame is ready when the packet header after its end packet arrives (a
+//! cut-short end packet would otherwise pass the next frame's first bytes
+//! for its own pixels; see [`frame`]): on a live stream the next frame's
+//! start packet, one blanking interval later. When the source reports
+//! [`SourceError::Disconnected`], a frame still waiting is settled first
+//! and delivered by that poll; the error comes with the next one.
+//!
 //! The transport behind the `usb` feature ([`usb`]) finds the device by its
 //! vendor/product id and reads the depth endpoint with libusb (rusb).
 
