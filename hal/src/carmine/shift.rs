@@ -73,7 +73,10 @@ impl ShiftToDepthParams {
     pub fn depth_of(&self, shift: u16) -> f64 {
         let pc = self.param_coeff as f64;
         let psf = self.pixel_size_factor as f64;
-        let const_shift = (self.param_coeff * self.const_shift / self.pixel_size_factor) as f64;
+        // PC·CS / PSF in integers as OpenNI2 does, but in 64 bits: a
+        // calibration file may give constants whose product overflows u32.
+        let const_shift = (u64::from(self.param_coeff) * u64::from(self.const_shift)
+            / u64::from(self.pixel_size_factor.max(1))) as f64;
         let x = (shift as f64 - const_shift) / pc - 0.375;
         let m = x * self.zero_plane_pixel_size * psf;
         let zpd = self.zero_plane_distance;
@@ -158,6 +161,29 @@ impl ShiftToDepth {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn huge_constants_do_not_overflow() {
+        // Found by fuzzing the calibration parser: PC = 4·10⁷ with CS = 200
+        // overflowed PC·CS in u32 (a panic in debug, a wrong table in
+        // release). The product is exact in 64 bits.
+        let p = ShiftToDepthParams {
+            param_coeff: 40_000_000,
+            const_shift: u32::MAX,
+            ..ShiftToDepthParams::REFERENCE
+        };
+        let cs = 40_000_000f64 * u32::MAX as f64;
+        let want = |s: f64| {
+            let m = ((s - cs) / 40_000_000.0 - 0.375) * 0.1052;
+            10.0 * (m * 120.0 / (7.5 - m) + 120.0)
+        };
+        for s in [1u16, 1000, 2046] {
+            let got = p.depth_of(s);
+            assert!((got - want(s as f64)).abs() <= 1e-9 * want(s as f64).abs());
+        }
+        let t = ShiftToDepth::new(&p).unwrap();
+        assert!(t.table().iter().all(|&d| d < 65_535));
+    }
 
     #[test]
     fn formula_by_hand() {
