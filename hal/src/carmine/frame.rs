@@ -440,21 +440,28 @@ mod tests {
         out
     }
 
+    /// Two 8-pixel 16-bit frames back to back, 6 payload bytes per packet
+    /// (start, buffer, end): the wire and each frame's length on it.
+    fn two_frames() -> ([u8; 256], usize, usize) {
+        let mut payload = [0u8; 64];
+        let len = encode_shifts(DepthFormat::Uncompressed16, &vals(8), &mut payload).unwrap();
+        let mut wire = [0u8; 256];
+        let a = write_frame_packets(&payload[..len], 9, 0, 6, &mut wire).unwrap();
+        let b = write_frame_packets(&payload[..len], a.next_id, 5, 6, &mut wire[a.len..]).unwrap();
+        (wire, a.len, b.len)
+    }
+
     #[test]
     fn a_frame_is_ready_at_the_header_after_its_end_packet() {
         let format = DepthFormat::Uncompressed16;
         let n = 8;
-        let mut payload = [0u8; 64];
-        let len = encode_shifts(format, &vals(n), &mut payload).unwrap();
-        let mut wire = [0u8; 256];
-        let a = write_frame_packets(&payload[..len], 9, 0, 6, &mut wire).unwrap();
-        let b = write_frame_packets(&payload[..len], a.next_id, 5, 6, &mut wire[a.len..]).unwrap();
+        let (wire, a_len, b_len) = two_frames();
         let mut buf = [0u16; 8];
         let mut asm: FrameAssembler<&mut [u16], 64> =
             FrameAssembler::new(&mut buf[..], format, IncompletePolicy::Deliver);
         let mut parser = PacketParser::new(76);
         // The whole first frame: waiting, not ready.
-        let mut rest = &wire[..a.len];
+        let mut rest = &wire[..a_len];
         while !rest.is_empty() {
             let used = parser.feed(rest, &mut asm);
             rest = &rest[used..];
@@ -464,7 +471,7 @@ mod tests {
         assert_eq!(asm.capture_mark(), 1);
         // The next start packet's header settles it; the parser stops at the
         // end of that packet so the frame can be taken.
-        let used = parser.feed(&wire[a.len..a.len + b.len], &mut asm);
+        let used = parser.feed(&wire[a_len..a_len + b_len], &mut asm);
         assert_eq!(used, HEADER_LEN + 6, "stopped after the start packet");
         let f = asm.take_ready().expect("settled by the next header");
         assert!(f.complete && f.index == 1 && f.pixels_decoded == n);
@@ -473,7 +480,7 @@ mod tests {
         assert_eq!((asm.frames_started(), asm.capture_mark()), (2, 1));
         // Cut short by a stream that stops inside a packet: the frame
         // waiting loses its end packet's data.
-        let mut rest = &wire[a.len + used..a.len + b.len - 3];
+        let mut rest = &wire[a_len + used..a_len + b_len - 3];
         while !rest.is_empty() {
             let k = parser.feed(rest, &mut asm);
             rest = &rest[k..];
@@ -491,15 +498,10 @@ mod tests {
         // pixel count, so only the missing header can tell.
         let format = DepthFormat::Uncompressed16;
         let n = 8;
-        let mut payload = [0u8; 64];
-        let len = encode_shifts(format, &vals(n), &mut payload).unwrap();
-        let mut one = [0u8; 128];
-        let a = write_frame_packets(&payload[..len], 9, 0, 6, &mut one).unwrap();
-        let mut two = [0u8; 128];
-        let b = write_frame_packets(&payload[..len], a.next_id, 5, 6, &mut two).unwrap();
+        let (two, a_len, b_len) = two_frames();
         let mut wire: heapless::Vec<u8, 256> = heapless::Vec::new();
-        wire.extend_from_slice(&one[..a.len - 4]).unwrap();
-        wire.extend_from_slice(&two[..b.len]).unwrap();
+        wire.extend_from_slice(&two[..a_len - 4]).unwrap();
+        wire.extend_from_slice(&two[a_len..a_len + b_len]).unwrap();
         let got = frames(&wire, n, format);
         assert!(got.iter().all(|f| !f.complete), "{got:?}");
         assert_eq!(got.len(), 1, "frame 1 incomplete, frame 2 lost its start");
