@@ -148,6 +148,9 @@ pub struct ActiveStorage<'s> {
     pub query_entries: &'s mut [(u32, u32)],
     /// Planner: stage-one candidates.
     pub stage1: &'s mut [Candidate],
+    /// Planner: occupancy bitmap of Γ ([`crate::grasp::OCCUPANCY_WORDS`]
+    /// for 4 mm voxels over a 0.32 m cube).
+    pub occupancy: &'s mut [u32],
     /// Planner: ranked output (several hundred).
     pub candidates: &'s mut [Candidate],
     /// Dense voxel block of the utilities.
@@ -269,6 +272,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
                 storage.query_kernels,
                 storage.query_entries,
                 storage.stage1,
+                storage.occupancy,
             ),
             candidates: storage.candidates,
             block: storage.block,

@@ -60,6 +60,12 @@ enum BenchWhat {
         /// Print JSON lines instead of text.
         #[arg(long)]
         json: bool,
+        /// Back-of-surface test reach, m (the planner's `back_reach`; 0 = off).
+        #[arg(long, default_value_t = 0.0)]
+        back_reach: f32,
+        /// Settle penetrating fingers on the cloud (the planner's `settle_fingers`).
+        #[arg(long)]
+        settle: bool,
     },
     /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
     Map(cmd::bench::BenchMapArgs),
@@ -100,7 +106,12 @@ fn main() -> std::process::ExitCode {
                 BenchWhat::Perception { scene, runs, json } => {
                     cmd::bench_perception::run(&scene, runs, json)
                 }
-                BenchWhat::Grasp { runs, json } => cmd::bench_grasp::run(runs, json),
+                BenchWhat::Grasp {
+                    runs,
+                    json,
+                    back_reach,
+                    settle,
+                } => cmd::bench_grasp::run(runs, json, back_reach, settle),
             },
         },
     };

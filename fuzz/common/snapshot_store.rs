@@ -70,6 +70,7 @@ pub fn controller() -> Controller<ActiveVision<'static>> {
         query_kernels: lend(64 * LINKS, QueryKernel::ZERO),
         query_entries: lend(64 * LINKS, (0, 0)),
         stage1: lend(64, Candidate::ZERO),
+        occupancy: lend(1024, 0),
         candidates: lend(16, Candidate::ZERO),
         block: lend(8192, Cell::EMPTY),
         zbuffer: lend(40 * 30, ZEntry::EMPTY),

@@ -7,7 +7,7 @@ use crate::judge::{Judge, JudgeWorld, Judgement};
 use crate::scene::Scene;
 use gazegrasp_core::grasp::{
     Candidate, ContactConfig, Demonstration, GraspModel, GraspPlan, GraspType, LearnConfig,
-    PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace, QueryKernel,
+    OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace, QueryKernel,
 };
 use gazegrasp_core::hand::LINKS;
 use gazegrasp_core::math::{Aabb, Point3, Vec3};
@@ -41,6 +41,7 @@ pub struct PlannerBuffers {
     query_kernels: Vec<QueryKernel>,
     query_entries: Vec<(u32, u32)>,
     stage1: Vec<Candidate>,
+    occupancy: Vec<u32>,
 }
 
 impl PlannerBuffers {
@@ -52,6 +53,7 @@ impl PlannerBuffers {
             query_kernels: vec![QueryKernel::ZERO; per_link * LINKS],
             query_entries: vec![(0, 0); per_link * LINKS],
             stage1: vec![Candidate::ZERO; stage1],
+            occupancy: vec![0; OCCUPANCY_WORDS],
         }
     }
 
@@ -62,6 +64,7 @@ impl PlannerBuffers {
             &mut self.query_kernels,
             &mut self.query_entries,
             &mut self.stage1,
+            &mut self.occupancy,
         )
     }
 }

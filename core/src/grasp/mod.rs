@@ -13,6 +13,7 @@
 //!   ([`Planner::describe`]).
 //! - [`grid`]: the fixed-capacity spatial grid the planner queries.
 //! - [`fastexp`]: the fast `exp` of the kernel sums.
+//! - [`occupancy`]: a bitmap of Γ, for where the back of a surface was seen.
 //! - [`synthetic`]: analytic surface clouds (box, cylinder, sphere) for
 //!   demonstrations and tests.
 //!
@@ -21,7 +22,7 @@
 //! ```ignore
 //! let demo = Demonstration::parse(bytes)?;
 //! let model: GraspModel = GraspModel::learn(&demo, &LearnConfig::default())?;
-//! let mut ws = PlannerWorkspace::new(&mut cloud_entries, &mut query_kernels, &mut query_entries, &mut stage1);
+//! let mut ws = PlannerWorkspace::new(&mut cloud_entries, &mut query_kernels, &mut query_entries, &mut stage1, &mut occupancy_words);
 //! let stats = Planner::default().plan(&model, &cloud, &mut ws, &mut out, &mut rng)?;
 //! let best: GraspPlan = planner.describe(&model, &cloud, &out[0], &ContactConfig::default())?;
 //! ```
@@ -31,6 +32,7 @@ pub mod demo;
 pub mod fastexp;
 pub mod grid;
 pub mod model;
+pub mod occupancy;
 pub mod planner;
 pub mod query;
 pub mod synthetic;
@@ -41,7 +43,8 @@ pub use model::{
     ConfigModel, ContactKernel, ContactModel, GraspModel, LearnConfig, LearnError, point_frame,
 };
 pub use planner::{
-    Candidate, GraspError, PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace,
+    Candidate, GraspError, OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig,
+    PlannerWorkspace,
 };
 pub use query::{QueryConfig, QueryDensity, QueryKernel};
 

@@ -23,10 +23,22 @@
 
 use super::grid::SortedGrid;
 use super::model::GraspModel;
+use super::occupancy::Occupancy;
 use super::query::{QueryConfig, QueryDensity, QueryKernel};
 use crate::hand::{
-    HAND_BOXES, HandConfig, HandModel, LINK_BOXES, LINKS, LinkId, Trajectory, Waypoint,
+    Finger, HAND_BOXES, HandConfig, HandModel, LINK_BOXES, LINKS, LinkId, Trajectory, Waypoint,
 };
+
+/// The back-of-surface test of [`Planner::back_seen`] starts at least this
+/// deep, m (past the point's own surface and its noise; the bitmap raises it
+/// to three voxels).
+const BACK_START: f32 = 0.012;
+
+/// Occupancy words that hold a 0.32 m cube at the default 4 mm voxels.
+pub const OCCUPANCY_WORDS: usize = 16_384;
+
+/// Bisection steps of [`Planner::settle_fingers`] (1/256 of the closure line).
+const SETTLE_BISECTIONS: usize = 8;
 use crate::math::{Aabb, Pose, Rot3, Vec3, is_finite3};
 use crate::rng::Prng;
 use crate::surface::SurfacePoint;
@@ -105,6 +117,15 @@ pub struct PlannerConfig {
     pub closure_steps: usize,
     /// Cell size of the cloud grid, m.
     pub grid_cell: f32,
+    /// How deep behind a surface point the back-of-surface test looks, m
+    /// (see [`Planner::prepare`]); 0, the default, keeps Kopicki's
+    /// assumption everywhere. 0.1 (the hand's span) gave more valid grasps on
+    /// a closed box and fewer successes in trials (README, "Where we stand").
+    pub back_reach: f32,
+    /// After stage two, open each finger that penetrates Γ along its closure
+    /// line to where it touches ([`Planner::settle_fingers`]) instead of
+    /// dropping the candidate. Off by default (no gain measured in trials).
+    pub settle_fingers: bool,
 }
 
 impl Default for PlannerConfig {
@@ -129,6 +150,8 @@ impl Default for PlannerConfig {
             approach_steps: crate::hand::trajectory::DEFAULT_APPROACH_STEPS,
             closure_steps: crate::hand::trajectory::DEFAULT_CLOSURE_STEPS,
             grid_cell: 0.015,
+            back_reach: 0.0,
+            settle_fingers: false,
         }
     }
 }
@@ -190,12 +213,16 @@ impl Candidate {
 /// - `cloud_entries`: one entry per cloud point (its length bounds |Γ|);
 /// - `query_kernels`, `query_entries`: [`LINKS`] equal chunks, one query
 ///   density per link (chunk length = kernels per link);
-/// - `stage1`: stage-one candidates (its length bounds their number).
+/// - `stage1`: stage-one candidates (its length bounds their number);
+/// - `occupancy_words`: the bitmap of Γ behind which a link may not be placed
+///   on an unseen back (32 voxels a word; [`OCCUPANCY_WORDS`] covers a 0.32 m
+///   cube at 4 mm; fewer words coarsen the voxels, none disables the test).
 #[derive(Debug)]
 pub struct PlannerWorkspace<'a> {
     cloud: SortedGrid<'a>,
     query: [QueryDensity<'a>; LINKS],
     stage1: &'a mut [Candidate],
+    occupancy: Occupancy<'a>,
     /// Per link, an upper bound of its contact term ln(Q_L + floor) (0 for
     /// links not involved), from the last [`Planner::prepare`].
     term_max: [f32; LINKS],
@@ -208,6 +235,7 @@ impl<'a> PlannerWorkspace<'a> {
         query_kernels: &'a mut [QueryKernel],
         query_entries: &'a mut [(u32, u32)],
         stage1: &'a mut [Candidate],
+        occupancy_words: &'a mut [u32],
     ) -> Self {
         let per = (query_kernels.len() / LINKS).min(query_entries.len() / LINKS);
         let mut ks = query_kernels.chunks_mut(per.max(1));
@@ -229,6 +257,7 @@ impl<'a> PlannerWorkspace<'a> {
             cloud: SortedGrid::new(cloud_entries),
             query,
             stage1,
+            occupancy: Occupancy::new(occupancy_words),
             term_max: [0.0; LINKS],
         }
     }
@@ -258,6 +287,8 @@ pub struct PlanStats {
     pub rejected_table: usize,
     /// … of which for too few links touching the cloud.
     pub rejected_touch: usize,
+    /// Stage-two candidates whose fingers were opened to stop at the cloud.
+    pub settled: usize,
     /// Energy evaluations.
     pub evaluations: usize,
     /// Annealing moves accepted (the others were rejected, most of them
@@ -394,6 +425,21 @@ impl Planner {
                 &mut r,
                 &mut stats,
             );
+            let (q, e) = if self.cfg.settle_fingers && e.penetrations > self.cfg.max_penetrations {
+                // Fingers closed into Γ: close them only until they touch it,
+                // as the closure on the object would.
+                let settled = self.settle_fingers(model, ws, cloud, &pose, &q);
+                let se = self.energy(model, ws, cloud, &pose, &settled, true);
+                stats.evaluations += 1;
+                if se.penetrations < e.penetrations {
+                    stats.settled += 1;
+                    (settled, se)
+                } else {
+                    (q, e)
+                }
+            } else {
+                (q, e)
+            };
             let (approach_hits, approach_table) = self.approach_hits(model, ws, cloud, &pose, &q);
             let touching = self.touching(model, ws, cloud, &pose, &q);
             ws.stage1[i] = Candidate {
@@ -447,6 +493,12 @@ impl Planner {
     /// Indexes `cloud` and builds the query densities of the involved links
     /// (the first step of [`Planner::plan`]). Returns whether any density is
     /// non-empty.
+    ///
+    /// With `cfg.back_reach` > 0, a link sample drawn for the back of a point
+    /// (Kopicki's thin-surface assumption, [`QueryConfig::both_sides`]) is
+    /// placed on its front instead when the back was seen: the first surface
+    /// of Γ on the ray into the point, within the reach, faces away from it
+    /// (the far side of a solid) rather than back at it (a cavity).
     pub fn prepare<const K: usize, const C: usize>(
         &self,
         model: &GraspModel<K, C>,
@@ -459,15 +511,23 @@ impl Planner {
         }
         ws.cloud
             .rebuild(cloud.iter().map(|p| p.p), self.cfg.grid_cell);
+        if self.cfg.query.both_sides && self.cfg.back_reach > 0.0 {
+            ws.occupancy
+                .rebuild(cloud.iter().map(|p| p.p), super::occupancy::DEFAULT_VOXEL);
+        } else {
+            ws.occupancy.rebuild(core::iter::empty(), 1.0);
+        }
         let mut any = false;
         for l in 0..LINKS {
             if model.involved[l] {
                 let mut r = Prng::derive(seed, &[1, l as u64]);
+                let (occupancy, grid) = (&ws.occupancy, &ws.cloud);
                 let n = ws.query[l].build(
                     &model.contacts[l],
                     cloud,
                     self.cfg.query_samples,
                     &self.cfg.query,
+                    |s| self.back_seen(occupancy, grid, cloud, s),
                     &mut r,
                 );
                 any |= n > 0;
@@ -670,6 +730,98 @@ impl Planner {
             }
         }
         n.min(cap as u32) as u16
+    }
+
+    /// Whether the back of the surface at `s` was seen: the first observed
+    /// surface on the ray from `s` into it (along −n, between [`BACK_START`]
+    /// and `cfg.back_reach`, in the workspace's occupancy bitmap) faces away
+    /// from `s`, i.e. it is the far side of a solid. A surface facing back at
+    /// `s` is the inside of a cavity (a cup seen across its opening): the
+    /// space behind `s` then is open, and so is nothing on the ray. Walls
+    /// thinner than the start are thin surfaces, as Kopicki assumes.
+    fn back_seen(
+        &self,
+        occupancy: &Occupancy<'_>,
+        grid: &SortedGrid<'_>,
+        cloud: &[SurfacePoint],
+        s: &SurfacePoint,
+    ) -> bool {
+        let reach = self.cfg.back_reach;
+        if !(reach > BACK_START) || !reach.is_finite() || !is_finite3(&s.n) {
+            return false;
+        }
+        let n2 = s.n.norm_squared();
+        if !(n2 > 0.5) {
+            return false;
+        }
+        let dir = -s.n / libm::sqrtf(n2);
+        let Some(hit) = occupancy.first_hit(&s.p, &dir, BACK_START, reach) else {
+            return false;
+        };
+        // The points about the hit vote with their normals.
+        let h = occupancy.voxel();
+        let half = Vec3::new(h, h, h);
+        let mut facing = 0.0f32;
+        grid.for_each_in(
+            &Aabb {
+                min: hit - half,
+                max: hit + half,
+            },
+            |i| {
+                if let Some(p) = cloud.get(i as usize) {
+                    if (p.p - hit).norm_squared() <= 3.0 * h * h && is_finite3(&p.n) {
+                        facing += p.n.dot(&dir);
+                    }
+                }
+            },
+        );
+        facing > 0.0
+    }
+
+    /// The configuration with each finger that penetrates Γ opened along its
+    /// closure line (from the pre-grasp configuration to `q`) to the last
+    /// point before it does, found by bisection: the grasp the fingers reach
+    /// when they close on the cloud and stop at contact. Fingers already in
+    /// the cloud when open are left as they are. Needs the workspace of a
+    /// [`Planner::prepare`] on `cloud`.
+    pub fn settle_fingers<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+    ) -> HandConfig {
+        let open = pre_grasp_for(&model.pre_grasp, q);
+        let mut out = *q;
+        for f in Finger::ALL {
+            let fi = f.index();
+            let at = |t: f32| {
+                let mut c = *q;
+                for d in 0..c.q[fi].len() {
+                    c.q[fi][d] = open.q[fi][d] + (q.q[fi][d] - open.q[fi][d]) * t;
+                }
+                c
+            };
+            let hits = |c: &HandConfig| {
+                let boxes = self.hand.finger_boxes(pose, c, f);
+                self.penetrations(ws, cloud, &boxes, 1)
+            };
+            if hits(q) == 0 || hits(&open) > 0 {
+                continue;
+            }
+            let (mut lo, mut hi) = (0.0f32, 1.0f32);
+            for _ in 0..SETTLE_BISECTIONS {
+                let mid = 0.5 * (lo + hi);
+                if hits(&at(mid)) == 0 {
+                    lo = mid;
+                } else {
+                    hi = mid;
+                }
+            }
+            out.q[fi] = at(lo).q[fi];
+        }
+        out.clamped()
     }
 
     /// Cloud points swept and table hits on the approach (waypoints before the

@@ -208,13 +208,18 @@ impl<'a> QueryDensity<'a> {
 
     /// Draws up to `samples` kernels (bounded by the capacity) for a link with
     /// contact model `model` on `cloud`. Samples whose curvature matches no
-    /// kernel are dropped. Returns the number of kernels kept.
+    /// kernel are dropped. A sample drawn for the back of a point (see
+    /// [`QueryConfig::both_sides`]) whose back `back_seen` says is observed
+    /// uses the point's own frame instead: the thin-surface assumption only
+    /// stands where nothing behind the surface was seen. Returns the number of
+    /// kernels kept.
     pub fn build<const K: usize>(
         &mut self,
         model: &ContactModel<K>,
         cloud: &[SurfacePoint],
         samples: usize,
         cfg: &QueryConfig,
+        back_seen: impl Fn(&SurfacePoint) -> bool,
         rng: &mut Prng,
     ) -> usize {
         self.len = 0;
@@ -229,7 +234,7 @@ impl<'a> QueryDensity<'a> {
         let mut wk = [0.0f32; K];
         for _ in 0..n {
             let s = &cloud[rng.below(cloud.len() as u32) as usize];
-            let flip = cfg.both_sides && rng.next_u32() & 1 == 1;
+            let flip = cfg.both_sides && rng.next_u32() & 1 == 1 && !back_seen(s);
             let (k1, k2, frame) = if flip {
                 let f = SurfacePoint {
                     n: -s.n,

@@ -18,6 +18,7 @@ pub(crate) struct Buffers {
     qk: Vec<QueryKernel>,
     qe: Vec<(u32, u32)>,
     stage1: Vec<Candidate>,
+    occupancy: Vec<u32>,
 }
 
 impl Buffers {
@@ -27,6 +28,7 @@ impl Buffers {
             qk: vec![QueryKernel::ZERO; per_link * LINKS],
             qe: vec![(0, 0); per_link * LINKS],
             stage1: vec![Candidate::ZERO; stage1],
+            occupancy: vec![0; super::OCCUPANCY_WORDS],
         }
     }
     pub(crate) fn ws(&mut self) -> PlannerWorkspace<'_> {
@@ -35,6 +37,7 @@ impl Buffers {
             &mut self.qk,
             &mut self.qe,
             &mut self.stage1,
+            &mut self.occupancy,
         )
     }
 }
@@ -333,4 +336,153 @@ fn query_density_matches_a_direct_sum_and_stays_under_its_bound() {
         assert!((f - w_below).abs() < 0.015, "{f} vs {w_below}");
     }
     assert!(checked > 1000, "{checked}");
+}
+
+/// Query kernels of `m`'s involved links on `cloud` whose link origin lies
+/// inside `inner` (and all of them), with the back-of-surface test reaching
+/// `back_reach`.
+fn kernels_inside(
+    m: &GraspModel,
+    cloud: &[SurfacePoint],
+    inner: &crate::math::Aabb,
+    back_reach: f32,
+) -> (usize, usize) {
+    let mut b = Buffers::new(cloud.len(), 2048, 10);
+    let mut ws = b.ws();
+    let planner = Planner::new(PlannerConfig {
+        query_samples: 2048,
+        back_reach,
+        ..PlannerConfig::default()
+    });
+    planner.prepare(m, cloud, &mut ws, 3).unwrap();
+    let (mut inside, mut all) = (0, 0);
+    for l in m.involved_links() {
+        let d = ws.query(l).unwrap();
+        for i in 0..d.len() {
+            let p = d.kernel(i).unwrap().pos;
+            all += 1;
+            inside += inner.contains(&p) as usize;
+        }
+    }
+    (inside, all)
+}
+
+#[test]
+fn links_go_behind_a_surface_only_where_its_back_is_unseen() {
+    let (m, _, _) = learn(PINCH);
+    // Every side shorter than the test's 0.1 m reach.
+    let half = Vec3::new(0.045, 0.03, 0.045);
+    let c = Vec3::new(0.0, 0.0, 0.1);
+    let margin = Vec3::new(0.004, 0.004, 0.004);
+    let inner = crate::math::Aabb {
+        min: c - half + margin,
+        max: c + half - margin,
+    };
+    // A closed box, every face observed: nothing may go inside it.
+    let mut closed = Vec::new();
+    synthetic::box_surface(c, half, 0.004, true, |p| closed.push(p));
+    let (inside_kept, all) = kernels_inside(&m, &closed, &inner, 0.1);
+    let (inside_assumed, _) = kernels_inside(&m, &closed, &inner, 0.0);
+    assert!(all > 1000, "{all}");
+    // Without the test, Kopicki's assumption puts about half the kernels on
+    // the backs of the faces, inside the box; with it, only the few drawn at
+    // a face's rim (whose ray runs along the next face) can be.
+    assert!(inside_assumed > all / 5, "{inside_assumed} of {all}");
+    assert!(
+        inside_kept * 8 < inside_assumed,
+        "{inside_kept} vs {inside_assumed}"
+    );
+    // The same box seen from one side only (its +y face): the back of that
+    // face is unseen, so links still go behind it.
+    let front: Vec<SurfacePoint> = closed.iter().filter(|p| p.n.y > 0.5).copied().collect();
+    let behind = crate::math::Aabb {
+        min: c - half,
+        max: Vec3::new(c.x + half.x, c.y + half.y - 0.004, c.z + half.z),
+    };
+    let (behind_kept, all) = kernels_inside(&m, &front, &behind, 0.1);
+    assert!(behind_kept > all / 4, "{behind_kept} of {all}");
+}
+
+#[test]
+fn a_finger_closed_into_the_cloud_settles_at_its_surface() {
+    let (m, cloud, demo) = learn(PINCH);
+    let d = Demonstration::parse(PINCH).unwrap();
+    let mut b = Buffers::new(cloud.len(), 1024, 10);
+    let mut ws = b.ws();
+    let planner = Planner::new(PlannerConfig::default());
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    let hand = crate::hand::HandModel::default();
+    let finger_pen = |q: &crate::hand::HandConfig, f: crate::hand::Finger| {
+        let boxes = hand.finger_boxes(&demo, q, f);
+        let mut n = 0;
+        for b in &boxes {
+            n += cloud
+                .iter()
+                .filter(|p| b.contains_with_margin(&p.p, planner.cfg.collision_margin))
+                .count();
+        }
+        n
+    };
+    // The demonstrated grasp with the index finger driven half way to its
+    // joint limits, into the box (all the way, it curls past it).
+    let index = crate::hand::Finger::ALL[1];
+    let mut q = d.header.grasp;
+    q.q[1][1] = 0.5 * crate::hand::JOINT_MAX[1];
+    q.q[1][2] = 0.5 * crate::hand::JOINT_MAX[2];
+    assert!(finger_pen(&q, index) > 10, "{}", finger_pen(&q, index));
+    let s = planner.settle_fingers(&m, &ws, &cloud, &demo, &q);
+    assert_eq!(finger_pen(&s, index), 0);
+    // Opened along its closure line, not past the pre-grasp configuration,
+    // and to within a bisection step of the surface (closing it a little
+    // more goes in).
+    let open = planner::pre_grasp_for(&m.pre_grasp, &q);
+    for dof in 1..3 {
+        assert!(s.q[1][dof] <= q.q[1][dof] + 1e-6);
+        assert!(s.q[1][dof] >= open.q[1][dof] - 1e-6);
+    }
+    let mut deeper = s;
+    for dof in 1..3 {
+        deeper.q[1][dof] += (q.q[1][dof] - open.q[1][dof]) * 0.02;
+    }
+    assert!(finger_pen(&deeper, index) > 0);
+    // Fingers that did not go in are untouched.
+    for f in [0, 2, 3, 4] {
+        if finger_pen(&q, crate::hand::Finger::ALL[f]) == 0 {
+            assert_eq!(s.q[f], q.q[f]);
+        }
+    }
+}
+
+#[test]
+fn a_surface_facing_back_across_a_cavity_does_not_hide_the_back() {
+    let (m, _, _) = learn(PINCH);
+    // The front plate (y = 0, facing +y) and, 50 mm behind it, a far plate
+    // that faces either away (the far side of a solid) or back towards the
+    // front one (the inside of a cup across its opening).
+    let plates = |far_normal: f32| {
+        let mut c = Vec::new();
+        for i in 0..40 {
+            for j in 0..40 {
+                let (x, z) = (-0.04 + i as f32 * 0.002, 0.02 + j as f32 * 0.002);
+                c.push(SurfacePoint::flat(Vec3::new(x, 0.0, z), Vec3::y()));
+                c.push(SurfacePoint::flat(
+                    Vec3::new(x, -0.05, z),
+                    Vec3::new(0.0, far_normal, 0.0),
+                ));
+            }
+        }
+        c
+    };
+    // Links against the back of the front plate (its flipped samples) have
+    // their origins here.
+    let behind_front = crate::math::Aabb {
+        min: Vec3::new(-0.04, -0.025, 0.02),
+        max: Vec3::new(0.04, -0.004, 0.1),
+    };
+    let (solid, all) = kernels_inside(&m, &plates(-1.0), &behind_front, 0.1);
+    let (cavity, _) = kernels_inside(&m, &plates(1.0), &behind_front, 0.1);
+    let (assumed, _) = kernels_inside(&m, &plates(-1.0), &behind_front, 0.0);
+    assert!(assumed > all / 8, "{assumed} of {all}");
+    assert!(solid * 8 < assumed, "{solid} vs {assumed} of {all}");
+    assert!(2 * cavity > assumed, "{cavity} vs {assumed} of {all}");
 }

@@ -1,4 +1,4 @@
-//! `gazegrasp bench grasp [--json]`: planning time for ≥ 300 ranked candidates
+//! `gazegrasp bench grasp [--json] [--back-reach M] [--settle]`: planning time for ≥ 300 ranked candidates
 //! on a 20 000-point cloud (an analytic box, curvatures estimated from 1.5 cm
 //! neighbourhoods), for each grasp type. Target: under 1 s (release build).
 
@@ -54,14 +54,17 @@ pub fn bench_cloud() -> Vec<gazegrasp_core::surface::SurfacePoint> {
     c
 }
 
-/// Measures each grasp type `runs` times.
-pub fn measure(runs: usize) -> anyhow::Result<Vec<GraspBench>> {
+/// Measures each grasp type `runs` times, with the default planner but for
+/// the back-of-surface reach and finger settling.
+pub fn measure(runs: usize, back_reach: f32, settle: bool) -> anyhow::Result<Vec<GraspBench>> {
     let cloud = bench_cloud();
     let planner = Planner::new(PlannerConfig {
         table: Some(Plane {
             normal: Vec3::z(),
             offset: 0.0,
         }),
+        back_reach,
+        settle_fingers: settle,
         ..PlannerConfig::default()
     });
     let mut out = Vec::new();
@@ -102,8 +105,8 @@ pub fn measure(runs: usize) -> anyhow::Result<Vec<GraspBench>> {
 }
 
 /// Prints the benchmark.
-pub fn run(runs: usize, json: bool) -> anyhow::Result<()> {
-    let b = measure(runs)?;
+pub fn run(runs: usize, json: bool, back_reach: f32, settle: bool) -> anyhow::Result<()> {
+    let b = measure(runs, back_reach, settle)?;
     for r in &b {
         if json {
             println!("{}", serde_json::to_string(r)?);
@@ -123,12 +126,13 @@ pub fn run(runs: usize, json: bool) -> anyhow::Result<()> {
             );
             let s = &r.stats;
             println!(
-                "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {}); moves accepted {}, link densities evaluated {}",
+                "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {}; fingers settled on the cloud {}); moves accepted {}, link densities evaluated {}",
                 s.stage2,
                 s.rejected,
                 s.rejected_penetration,
                 s.rejected_table,
                 s.rejected_touch,
+                s.settled,
                 s.accepted,
                 s.link_evaluations
             );

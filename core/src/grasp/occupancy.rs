@@ -1,0 +1,201 @@
+//! A coarse occupancy bitmap of the cloud Γ over caller-owned words: is there
+//! anything observed behind a surface point? The planner asks it before it
+//! places a link on the unseen back of a surface (Kopicki's thin-surface
+//! assumption, [`super::QueryConfig::both_sides`]): where Γ has points behind
+//! the surface, within the hand's reach, the back is not unseen.
+
+use crate::math::{Aabb, Vec3, is_finite3};
+
+/// Default voxel edge, m.
+pub const DEFAULT_VOXEL: f32 = 0.004;
+
+/// One bit per voxel of Γ's bounding box, set where a point of Γ falls.
+#[derive(Debug)]
+pub struct Occupancy<'a> {
+    words: &'a mut [u32],
+    origin: Vec3,
+    voxel: f32,
+    inv_voxel: f32,
+    dims: [u32; 3],
+    empty: bool,
+}
+
+impl<'a> Occupancy<'a> {
+    /// An empty bitmap over `words` (32 voxels a word).
+    pub fn new(words: &'a mut [u32]) -> Self {
+        Occupancy {
+            words,
+            origin: Vec3::zeros(),
+            voxel: DEFAULT_VOXEL,
+            inv_voxel: 1.0 / DEFAULT_VOXEL,
+            dims: [0, 0, 0],
+            empty: true,
+        }
+    }
+
+    /// Capacity in voxels.
+    pub fn capacity(&self) -> usize {
+        self.words.len().saturating_mul(32)
+    }
+
+    /// The voxel edge of the last rebuild, m (grown past the requested one
+    /// when the bounding box needs more voxels than the capacity).
+    pub fn voxel(&self) -> f32 {
+        self.voxel
+    }
+
+    /// Rebuilds over `points` with voxels of `voxel` metres or, if the
+    /// bounding box needs more voxels than the capacity, the smallest larger
+    /// edge (×1.25 steps) that fits. Non-finite points are skipped. With no
+    /// storage or no finite point the bitmap is empty.
+    pub fn rebuild(&mut self, points: impl Iterator<Item = Vec3> + Clone, voxel: f32) {
+        self.empty = true;
+        self.dims = [0, 0, 0];
+        let mut b = Aabb::EMPTY;
+        for p in points.clone().filter(is_finite3) {
+            b.extend(&p);
+        }
+        let cap = self.capacity() as u64;
+        if b.is_empty() || cap == 0 {
+            return;
+        }
+        let ext = b.max - b.min;
+        if !is_finite3(&ext) {
+            return;
+        }
+        let mut v = if voxel.is_finite() && voxel > 1e-4 {
+            voxel
+        } else {
+            DEFAULT_VOXEL
+        };
+        let dims = loop {
+            let d = |e: f32| ((e / v) as u64).min(1 << 20) + 1;
+            let dims = [d(ext.x), d(ext.y), d(ext.z)];
+            if dims[0] * dims[1] * dims[2] <= cap {
+                break dims;
+            }
+            v *= 1.25;
+        };
+        self.voxel = v;
+        self.inv_voxel = 1.0 / v;
+        self.origin = b.min;
+        self.dims = [dims[0] as u32, dims[1] as u32, dims[2] as u32];
+        let n = (dims[0] * dims[1] * dims[2]) as usize;
+        for w in self.words[..n.div_ceil(32)].iter_mut() {
+            *w = 0;
+        }
+        for p in points.filter(is_finite3) {
+            if let Some(i) = self.index(&p) {
+                if let Some(w) = self.words.get_mut(i / 32) {
+                    *w |= 1 << (i % 32);
+                }
+            }
+        }
+        self.empty = false;
+    }
+
+    fn index(&self, p: &Vec3) -> Option<usize> {
+        let l = (p - self.origin) * self.inv_voxel;
+        if !(l.x >= 0.0 && l.y >= 0.0 && l.z >= 0.0) {
+            return None;
+        }
+        let (x, y, z) = (l.x as u32, l.y as u32, l.z as u32);
+        if x >= self.dims[0] || y >= self.dims[1] || z >= self.dims[2] {
+            return None;
+        }
+        Some(
+            ((z as usize * self.dims[1] as usize) + y as usize) * self.dims[0] as usize
+                + x as usize,
+        )
+    }
+
+    /// Whether the voxel holding `p` holds a point (false outside the box).
+    pub fn occupied(&self, p: &Vec3) -> bool {
+        if self.empty {
+            return false;
+        }
+        match self.index(p) {
+            Some(i) => self
+                .words
+                .get(i / 32)
+                .is_some_and(|w| w & (1 << (i % 32)) != 0),
+            None => false,
+        }
+    }
+
+    /// Whether the segment `from + t·dir`, t in `[start, end]`, sampled every
+    /// half voxel, passes an occupied voxel. `start` is raised to three voxels
+    /// so that the voxels of the point's own surface never count. `dir` must be
+    /// a unit vector; false for non-finite input.
+    pub fn ray_hits(&self, from: &Vec3, dir: &Vec3, start: f32, end: f32) -> bool {
+        self.first_hit(from, dir, start, end).is_some()
+    }
+
+    /// The first sample of the segment of [`Occupancy::ray_hits`] in an
+    /// occupied voxel (`None` when it passes none).
+    pub fn first_hit(&self, from: &Vec3, dir: &Vec3, start: f32, end: f32) -> Option<Vec3> {
+        if self.empty || !is_finite3(from) || !is_finite3(dir) || !end.is_finite() {
+            return None;
+        }
+        let step = 0.5 * self.voxel;
+        let mut t = start.max(3.0 * self.voxel);
+        while t <= end {
+            let p = from + dir * t;
+            if self.occupied(&p) {
+                return Some(p);
+            }
+            t += step;
+        }
+        None
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn plate(z: f32, out: &mut heapless::Vec<Vec3, 2048>) {
+        for i in 0..30 {
+            for j in 0..30 {
+                let _ = out.push(Vec3::new(i as f32 * 0.002, j as f32 * 0.002, z));
+            }
+        }
+    }
+
+    #[test]
+    fn a_seen_back_is_found_and_an_open_one_is_not() {
+        // Two parallel plates 40 mm apart: from the lower plate, looking
+        // down (its outward normal is +z, into the surface is −z) finds
+        // nothing; from the upper plate, looking down finds the lower one.
+        let mut pts = heapless::Vec::<Vec3, 2048>::new();
+        plate(0.0, &mut pts);
+        plate(0.04, &mut pts);
+        let mut words = [0u32; 4096];
+        let mut occ = Occupancy::new(&mut words);
+        occ.rebuild(pts.iter().copied(), DEFAULT_VOXEL);
+        let down = -Vec3::z();
+        assert!(occ.ray_hits(&Vec3::new(0.03, 0.03, 0.04), &down, 0.006, 0.1));
+        assert!(!occ.ray_hits(&Vec3::new(0.03, 0.03, 0.0), &down, 0.006, 0.1));
+        // The plate's own voxels never count, however short the start.
+        assert!(!occ.ray_hits(&Vec3::new(0.03, 0.03, 0.04), &Vec3::z(), 0.0, 0.1));
+        // Beyond the reach, the lower plate is not seen.
+        assert!(!occ.ray_hits(&Vec3::new(0.03, 0.03, 0.04), &down, 0.006, 0.03));
+    }
+
+    #[test]
+    fn small_storage_grows_the_voxel_and_empty_storage_sees_nothing() {
+        let mut pts = heapless::Vec::<Vec3, 2048>::new();
+        plate(0.0, &mut pts);
+        plate(0.04, &mut pts);
+        let mut words = [0u32; 8];
+        let mut occ = Occupancy::new(&mut words);
+        occ.rebuild(pts.iter().copied(), DEFAULT_VOXEL);
+        assert!(occ.voxel() > DEFAULT_VOXEL);
+        assert!(occ.occupied(&Vec3::new(0.0, 0.0, 0.0)));
+        let mut none: [u32; 0] = [];
+        let mut occ = Occupancy::new(&mut none);
+        occ.rebuild(pts.iter().copied(), DEFAULT_VOXEL);
+        assert!(!occ.occupied(&Vec3::new(0.0, 0.0, 0.0)));
+        assert!(!occ.ray_hits(&Vec3::new(0.03, 0.03, 0.04), &-Vec3::z(), 0.006, 0.1));
+    }
+}
