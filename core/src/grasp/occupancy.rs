@@ -1,8 +1,10 @@
 //! A coarse occupancy bitmap of the cloud Γ over caller-owned words: is there
-//! anything observed behind a surface point? The planner asks it before it
+//! anything observed behind a surface point? With
+//! [`super::PlannerConfig::back_reach`] set, the planner asks it before it
 //! places a link on the unseen back of a surface (Kopicki's thin-surface
-//! assumption, [`super::QueryConfig::both_sides`]): where Γ has points behind
-//! the surface, within the hand's reach, the back is not unseen.
+//! assumption, [`super::QueryConfig::both_sides`]): where Γ shows the far
+//! side of a solid behind the surface, within the hand's reach, the back is
+//! not unseen.
 
 use crate::math::{Aabb, Vec3, is_finite3};
 

@@ -28,6 +28,9 @@ use super::query::{QueryConfig, QueryDensity, QueryKernel};
 use crate::hand::{
     Finger, HAND_BOXES, HandConfig, HandModel, LINK_BOXES, LINKS, LinkId, Trajectory, Waypoint,
 };
+use crate::math::{Aabb, Pose, Rot3, Vec3, is_finite3};
+use crate::rng::Prng;
+use crate::surface::SurfacePoint;
 
 /// The back-of-surface test of [`Planner::back_seen`] starts at least this
 /// deep, m (past the point's own surface and its noise; the bitmap raises it
@@ -39,9 +42,6 @@ pub const OCCUPANCY_WORDS: usize = 16_384;
 
 /// Bisection steps of [`Planner::settle_fingers`] (1/256 of the closure line).
 const SETTLE_BISECTIONS: usize = 8;
-use crate::math::{Aabb, Pose, Rot3, Vec3, is_finite3};
-use crate::rng::Prng;
-use crate::surface::SurfacePoint;
 
 /// Errors of planning (running out of storage; no grasp is not an error).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -214,9 +214,10 @@ impl Candidate {
 /// - `query_kernels`, `query_entries`: [`LINKS`] equal chunks, one query
 ///   density per link (chunk length = kernels per link);
 /// - `stage1`: stage-one candidates (its length bounds their number);
-/// - `occupancy_words`: the bitmap of Γ behind which a link may not be placed
-///   on an unseen back (32 voxels a word; [`OCCUPANCY_WORDS`] covers a 0.32 m
-///   cube at 4 mm; fewer words coarsen the voxels, none disables the test).
+/// - `occupancy_words`: a bitmap of Γ for the back-of-surface test of
+///   [`PlannerConfig::back_reach`] (32 voxels a word; [`OCCUPANCY_WORDS`]
+///   covers a 0.32 m cube at 4 mm; fewer words coarsen the voxels, none
+///   disables the test).
 #[derive(Debug)]
 pub struct PlannerWorkspace<'a> {
     cloud: SortedGrid<'a>,
@@ -736,8 +737,8 @@ impl Planner {
     /// surface on the ray from `s` into it (along −n, between [`BACK_START`]
     /// and `cfg.back_reach`, in the workspace's occupancy bitmap) faces away
     /// from `s`, i.e. it is the far side of a solid. A surface facing back at
-    /// `s` is the inside of a cavity (a cup seen across its opening): the
-    /// space behind `s` then is open, and so is nothing on the ray. Walls
+    /// `s` is the inside of a cavity (a cup seen across its opening), and the
+    /// back counts as unseen, as it does when the ray meets nothing. Walls
     /// thinner than the start are thin surfaces, as Kopicki assumes.
     fn back_seen(
         &self,

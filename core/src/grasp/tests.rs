@@ -378,15 +378,15 @@ fn links_go_behind_a_surface_only_where_its_back_is_unseen() {
         min: c - half + margin,
         max: c + half - margin,
     };
-    // A closed box, every face observed: nothing may go inside it.
+    // A closed box, every face observed: links should not go inside it.
     let mut closed = Vec::new();
     synthetic::box_surface(c, half, 0.004, true, |p| closed.push(p));
     let (inside_kept, all) = kernels_inside(&m, &closed, &inner, 0.1);
     let (inside_assumed, _) = kernels_inside(&m, &closed, &inner, 0.0);
     assert!(all > 1000, "{all}");
-    // Without the test, Kopicki's assumption puts about half the kernels on
-    // the backs of the faces, inside the box; with it, only the few drawn at
-    // a face's rim (whose ray runs along the next face) can be.
+    // Without the test, Kopicki's assumption puts a third of the kernels or
+    // so on the backs of the faces, inside the box; with it, few remain
+    // (points at a face's rim, whose ray runs along the next face).
     assert!(inside_assumed > all / 5, "{inside_assumed} of {all}");
     assert!(
         inside_kept * 8 < inside_assumed,

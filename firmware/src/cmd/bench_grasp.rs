@@ -1,6 +1,7 @@
-//! `gazegrasp bench grasp [--json] [--back-reach M] [--settle]`: planning time for ≥ 300 ranked candidates
-//! on a 20 000-point cloud (an analytic box, curvatures estimated from 1.5 cm
-//! neighbourhoods), for each grasp type. Target: under 1 s (release build).
+//! `gazegrasp bench grasp [--json] [--back-reach M] [--settle]`: planning
+//! time for ≥ 300 ranked candidates on a 20 000-point cloud (an analytic box,
+//! curvatures estimated from 1.5 cm neighbourhoods), for each grasp type.
+//! Target: under 1 s (release build).
 
 use gazegrasp_core::grasp::{Candidate, GraspType, Plane, Planner, PlannerConfig, synthetic};
 use gazegrasp_core::math::Vec3;
@@ -106,6 +107,9 @@ pub fn measure(runs: usize, back_reach: f32, settle: bool) -> anyhow::Result<Vec
 
 /// Prints the benchmark.
 pub fn run(runs: usize, json: bool, back_reach: f32, settle: bool) -> anyhow::Result<()> {
+    if !(back_reach >= 0.0 && back_reach.is_finite()) {
+        anyhow::bail!("--back-reach must be a finite distance ≥ 0 m, got {back_reach}");
+    }
     let b = measure(runs, back_reach, settle)?;
     for r in &b {
         if json {
