@@ -134,19 +134,48 @@ impl<'a> Occupancy<'a> {
     }
 
     /// The first sample of the segment of [`Occupancy::ray_hits`] in an
-    /// occupied voxel (`None` when it passes none).
+    /// occupied voxel (`None` when it passes none). Only the part of the
+    /// segment inside the bitmap's box is walked, so the work is bounded by
+    /// the box (a few times its voxels along the longest path), however long
+    /// the segment or far away its origin.
     pub fn first_hit(&self, from: &Vec3, dir: &Vec3, start: f32, end: f32) -> Option<Vec3> {
         if self.empty || !is_finite3(from) || !is_finite3(dir) || !end.is_finite() {
             return None;
         }
         let step = 0.5 * self.voxel;
-        let mut t = start.max(3.0 * self.voxel);
-        while t <= end {
-            let p = from + dir * t;
+        let base = start.max(3.0 * self.voxel);
+        // Clip [base, end] to the box (slabs).
+        let (mut t0, mut t1) = (base, end);
+        for a in 0..3 {
+            let lo = self.origin[a];
+            let hi = lo + self.dims[a] as f32 * self.voxel;
+            let (o, d) = (from[a], dir[a]);
+            if d.abs() < 1e-12 {
+                if o < lo || o > hi {
+                    return None;
+                }
+            } else {
+                let (ta, tb) = ((lo - o) / d, (hi - o) / d);
+                t0 = t0.max(ta.min(tb));
+                t1 = t1.min(ta.max(tb));
+            }
+        }
+        if !(t0 <= t1) {
+            return None;
+        }
+        // Samples stay on the grid base + k·step whatever the clipping.
+        let k0 = libm::ceilf((t0 - base) / step).max(0.0) as u64;
+        let k1 = libm::floorf((t1 - base) / step).max(0.0) as u64;
+        if k0 > k1 {
+            return None;
+        }
+        let bound = 2 * (self.dims[0] as u64 + self.dims[1] as u64 + self.dims[2] as u64) + 2;
+        let n = k1.saturating_sub(k0).min(bound);
+        for k in k0..=k0.saturating_add(n) {
+            let p = from + dir * (base + k as f32 * step);
             if self.occupied(&p) {
                 return Some(p);
             }
-            t += step;
         }
         None
     }
@@ -182,6 +211,33 @@ mod tests {
         assert!(!occ.ray_hits(&Vec3::new(0.03, 0.03, 0.04), &Vec3::z(), 0.0, 0.1));
         // Beyond the reach, the lower plate is not seen.
         assert!(!occ.ray_hits(&Vec3::new(0.03, 0.03, 0.04), &down, 0.006, 0.03));
+    }
+
+    #[test]
+    fn far_origins_long_rays_and_odd_input_end_without_panic() {
+        let mut pts = heapless::Vec::<Vec3, 2048>::new();
+        plate(0.0, &mut pts);
+        let _ = pts.push(Vec3::new(f32::NAN, 0.0, 0.0));
+        let _ = pts.push(Vec3::new(f32::INFINITY, 0.0, 0.0));
+        let mut words = [0u32; 256];
+        let mut occ = Occupancy::new(&mut words);
+        occ.rebuild(pts.iter().copied(), DEFAULT_VOXEL);
+        let down = -Vec3::z();
+        // A ray from a kilometre up, kilometres long: it reaches the plate
+        // (the walk covers only the box), and one that misses it ends.
+        assert!(occ.ray_hits(&Vec3::new(0.03, 0.03, 1000.0), &down, 0.0, 2000.0));
+        assert!(!occ.ray_hits(&Vec3::new(5.0, 0.03, 1000.0), &down, 0.0, 1e30));
+        assert!(!occ.ray_hits(&Vec3::new(0.03, 0.03, 1e30), &down, 0.0, f32::MAX));
+        for bad in [f32::NAN, f32::INFINITY, f32::NEG_INFINITY] {
+            assert!(!occ.ray_hits(&Vec3::new(bad, 0.0, 0.0), &down, 0.0, 1.0));
+            assert!(!occ.ray_hits(&Vec3::new(0.03, 0.03, 0.04), &down, 0.0, bad));
+            let _ = occ.ray_hits(&Vec3::new(0.03, 0.03, 0.04), &down, bad, 1.0);
+        }
+        // Points spread over kilometres still fit (coarse voxels).
+        let spread = [Vec3::new(-1e4, 0.0, 0.0), Vec3::new(1e4, 1e4, 1e4)];
+        occ.rebuild(spread.iter().copied(), 0.0);
+        assert!(occ.occupied(&spread[0]));
+        let _ = occ.ray_hits(&Vec3::new(0.0, 0.0, 0.0), &Vec3::x(), 0.0, 1e5);
     }
 
     #[test]
