@@ -27,8 +27,12 @@ pub struct GraspBench {
     /// Median CPU time of the planning thread over the runs, ms (what a loaded
     /// shared machine disturbs least; equals the wall time on an idle one).
     pub cpu_ms: f64,
-    /// Candidates ranked valid (no penetration, table or touch failure).
+    /// Candidates ranked valid (no penetration, table or touch failure), in
+    /// the last run.
     pub valid: usize,
+    /// Valid candidates of each run, in run order (run r plans with seed r;
+    /// the count varies with the seed).
+    pub valid_per_run: Vec<usize>,
     /// Fastest run, ms.
     pub min_ms: f64,
     /// Runs.
@@ -75,6 +79,7 @@ pub fn measure(runs: usize, back_reach: f32, settle: bool) -> anyhow::Result<Vec
         let mut times = Vec::new();
         let mut cpu = Vec::new();
         let mut last = None;
+        let mut valid_per_run = Vec::new();
         for r in 0..runs.max(1) {
             let mut ws = bufs.workspace();
             let mut cands = vec![Candidate::ZERO; 300];
@@ -83,6 +88,7 @@ pub fn measure(runs: usize, back_reach: f32, settle: bool) -> anyhow::Result<Vec
             let s = planner.plan(&m, &cloud, &mut ws, &mut cands, &mut Prng::new(r as u64))?;
             times.push(t0.elapsed().as_secs_f64() * 1e3);
             cpu.push(thread_cpu_ms() - c0);
+            valid_per_run.push(s.valid);
             last = Some(s);
         }
         times.sort_by(f64::total_cmp);
@@ -97,6 +103,7 @@ pub fn measure(runs: usize, back_reach: f32, settle: bool) -> anyhow::Result<Vec
             plan_ms: times[times.len() / 2],
             cpu_ms: cpu[cpu.len() / 2],
             valid: s.valid,
+            valid_per_run,
             stats: s,
             min_ms: times[0],
             runs: times.len(),
@@ -116,11 +123,12 @@ pub fn run(runs: usize, json: bool, back_reach: f32, settle: bool) -> anyhow::Re
             println!("{}", serde_json::to_string(r)?);
         } else {
             println!(
-                "grasp planning ({}): {} points, {} ranked candidates ({} valid; {} in stage one, {} evaluations): median {:.1} ms wall, {:.1} ms CPU, min {:.1} ms wall over {} runs (target < 1000 ms)",
+                "grasp planning ({}): {} points, {} ranked candidates ({} valid; valid per seed {:?}; {} in stage one, {} evaluations): median {:.1} ms wall, {:.1} ms CPU, min {:.1} ms wall over {} runs (target < 1000 ms)",
                 r.grasp_type,
                 r.cloud_points,
                 r.candidates,
                 r.valid,
+                r.valid_per_run,
                 r.stage1,
                 r.evaluations,
                 r.plan_ms,
