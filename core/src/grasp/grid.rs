@@ -114,14 +114,9 @@ impl<'a> SortedGrid<'a> {
             cell = f32::MAX;
             [1, 1, 1]
         } else {
-            loop {
-                let d = |e: f32| ((e / cell) as u64).min(1 << 20) + 1;
-                let dims = [d(ext.x), d(ext.y), d(ext.z)];
-                if dims[0] * dims[1] * dims[2] <= n as u64 {
-                    break dims;
-                }
-                cell *= 1.25;
-            }
+            let (c, dims) = fit_cells(&ext, cell, n as u64);
+            cell = c;
+            dims
         };
         self.cell = cell;
         self.inv_cell = 1.0 / cell;
@@ -427,6 +422,20 @@ impl<'a> SortedGrid<'a> {
                 }
             }
         });
+    }
+}
+
+/// The cell edge (`cell`, or grown by ×1.25 steps) and the cells per axis
+/// (at most 2²⁰ + 1 each) of the first dense grid over a box of extent `ext`
+/// (finite, non-negative) that has at most `cap` cells (`cap` ≥ 1).
+pub(crate) fn fit_cells(ext: &Vec3, mut cell: f32, cap: u64) -> (f32, [u64; 3]) {
+    loop {
+        let d = |e: f32| ((e / cell) as u64).min(1 << 20) + 1;
+        let dims = [d(ext.x), d(ext.y), d(ext.z)];
+        if dims[0] * dims[1] * dims[2] <= cap {
+            return (cell, dims);
+        }
+        cell *= 1.25;
     }
 }
 

@@ -65,19 +65,12 @@ impl<'a> Occupancy<'a> {
         if !is_finite3(&ext) {
             return;
         }
-        let mut v = if voxel.is_finite() && voxel > 1e-4 {
+        let v = if voxel.is_finite() && voxel > 1e-4 {
             voxel
         } else {
             DEFAULT_VOXEL
         };
-        let dims = loop {
-            let d = |e: f32| ((e / v) as u64).min(1 << 20) + 1;
-            let dims = [d(ext.x), d(ext.y), d(ext.z)];
-            if dims[0] * dims[1] * dims[2] <= cap {
-                break dims;
-            }
-            v *= 1.25;
-        };
+        let (v, dims) = super::grid::fit_cells(&ext, v, cap);
         self.voxel = v;
         self.inv_voxel = 1.0 / v;
         self.origin = b.min;

@@ -797,13 +797,8 @@ impl Planner {
         let mut out = *q;
         for f in Finger::ALL {
             let fi = f.index();
-            let at = |t: f32| {
-                let mut c = *q;
-                for d in 0..c.q[fi].len() {
-                    c.q[fi][d] = open.q[fi][d] + (q.q[fi][d] - open.q[fi][d]) * t;
-                }
-                c
-            };
+            // Only finger f's joints matter to its boxes.
+            let at = |t: f32| HandConfig::lerp(&open, q, t);
             let hits = |c: &HandConfig| {
                 let boxes = self.hand.finger_boxes(pose, c, f);
                 self.penetrations(ws, cloud, &boxes, 1)
