@@ -66,6 +66,9 @@ enum BenchWhat {
         /// Settle penetrating fingers on the cloud (the planner's `settle_fingers`).
         #[arg(long)]
         settle: bool,
+        /// Re-seat invalid candidates: back off, close to contact (the planner's `seat_hand`).
+        #[arg(long)]
+        seat: bool,
     },
     /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
     Map(cmd::bench::BenchMapArgs),
@@ -111,7 +114,16 @@ fn main() -> std::process::ExitCode {
                     json,
                     back_reach,
                     settle,
-                } => cmd::bench_grasp::run(runs, json, back_reach, settle),
+                    seat,
+                } => cmd::bench_grasp::run(
+                    runs,
+                    json,
+                    cmd::bench_grasp::Options {
+                        back_reach,
+                        settle,
+                        seat,
+                    },
+                ),
             },
         },
     };

@@ -43,6 +43,15 @@ pub const OCCUPANCY_WORDS: usize = 16_384;
 /// Bisection steps of [`Planner::settle_fingers`] (1/256 of the closure line).
 const SETTLE_BISECTIONS: usize = 8;
 
+/// How far past the planned configuration [`Planner::seat_hand`] closes a
+/// finger that has not yet touched Γ, as a multiple of its closure line.
+const SEAT_OVERCLOSE: f32 = 2.0;
+
+/// Steps of [`Planner::seat_hand`]'s march along a finger's closure line to
+/// its first contact, and bisections of the step that finds it.
+const SEAT_MARCH: usize = 8;
+const SEAT_BISECTIONS: usize = 5;
+
 /// Errors of planning (running out of storage; no grasp is not an error).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GraspError {
@@ -126,6 +135,16 @@ pub struct PlannerConfig {
     /// line to where it touches ([`Planner::settle_fingers`]) instead of
     /// dropping the candidate. Off by default (no gain measured in trials).
     pub settle_fingers: bool,
+    /// After stage two, seat each invalid candidate the way the hand would
+    /// reach it ([`Planner::seat_hand`]): back the open hand off along its
+    /// approach until it is clear of Γ, then close each finger until it
+    /// touches. Off by default.
+    pub seat_hand: bool,
+    /// Rank grasps near Γ's centroid (a stand-in for the object's centre of
+    /// mass) first: the final score loses `d² / (2 com_sigma²)`, d the
+    /// distance of the grasp centre from the centroid across gravity (the
+    /// table's normal; in 3-D without a table), m. 0, the default, is off.
+    pub com_sigma: f32,
 }
 
 impl Default for PlannerConfig {
@@ -152,6 +171,8 @@ impl Default for PlannerConfig {
             grid_cell: 0.015,
             back_reach: 0.0,
             settle_fingers: false,
+            seat_hand: false,
+            com_sigma: 0.0,
         }
     }
 }
@@ -290,6 +311,8 @@ pub struct PlanStats {
     pub rejected_touch: usize,
     /// Stage-two candidates whose fingers were opened to stop at the cloud.
     pub settled: usize,
+    /// Invalid stage-two candidates re-seated (backed off, closed to contact).
+    pub seated: usize,
     /// Energy evaluations.
     pub evaluations: usize,
     /// Annealing moves accepted (the others were rejected, most of them
@@ -412,6 +435,8 @@ impl Planner {
         // Stage two: the best tenth (at least the output size), with collisions.
         let n2 = (filled / 10).max(out.len()).min(filled);
         stats.stage2 = n2;
+        let need = self.links_needed(model);
+        let centroid = centroid(cloud);
         for i in 0..n2 {
             let c = ws.stage1[i];
             let mut r = Prng::derive(seed, &[3, c.origin as u64]);
@@ -441,6 +466,22 @@ impl Planner {
             } else {
                 (q, e)
             };
+            let (pose, q, e) = if self.cfg.seat_hand
+                && (e.penetrations > self.cfg.max_penetrations
+                    || self.touching(model, ws, cloud, &pose, &q) < need)
+            {
+                match self.seat_hand(model, ws, cloud, &pose, &q) {
+                    Some((sp, sq)) => {
+                        stats.seated += 1;
+                        stats.evaluations += 1;
+                        let se = self.energy(model, ws, cloud, &sp, &sq, true);
+                        (sp, sq, se)
+                    }
+                    None => (pose, q, e),
+                }
+            } else {
+                (pose, q, e)
+            };
             let (approach_hits, approach_table) = self.approach_hits(model, ws, cloud, &pose, &q);
             let touching = self.touching(model, ws, cloud, &pose, &q);
             ws.stage1[i] = Candidate {
@@ -448,7 +489,8 @@ impl Planner {
                 config: q,
                 score: e.total
                     - self.cfg.approach_weight * approach_hits as f32
-                    - self.cfg.table_weight * approach_table as f32,
+                    - self.cfg.table_weight * approach_table as f32
+                    - self.com_penalty(model, &pose, &centroid),
                 contact: e.contact,
                 config_ll: e.config,
                 penetrations: e.penetrations,
@@ -458,8 +500,6 @@ impl Planner {
                 origin: c.origin,
             };
         }
-        let n_involved = model.involved.iter().filter(|&&b| b).count() as u8;
-        let need = n_involved.div_ceil(2).max(2).min(n_involved);
         let mut kept = 0;
         for i in 0..n2 {
             let c = ws.stage1[i];
@@ -687,7 +727,7 @@ impl Planner {
         })
     }
 
-    fn table_hits(&self, boxes: &[crate::hand::Obb; HAND_BOXES]) -> u16 {
+    fn table_hits(&self, boxes: &[crate::hand::Obb]) -> u16 {
         match &self.cfg.table {
             None => 0,
             Some(t) => boxes
@@ -818,6 +858,122 @@ impl Planner {
             out.q[fi] = at(lo).q[fi];
         }
         out.clamped()
+    }
+
+    /// The ranking penalty of `cfg.com_sigma` for a grasp at `pose`.
+    fn com_penalty<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        pose: &Pose,
+        centroid: &Vec3,
+    ) -> f32 {
+        let sigma = self.cfg.com_sigma;
+        if !(sigma > 0.0) || !sigma.is_finite() || !is_finite3(centroid) {
+            return 0.0;
+        }
+        let mut d = (pose * nalgebra::Point3::from(model.grasp_center)).coords - centroid;
+        if let Some(t) = &self.cfg.table {
+            let n2 = t.normal.norm_squared();
+            if n2 > 0.5 && n2.is_finite() {
+                d -= t.normal * (d.dot(&t.normal) / n2);
+            }
+        }
+        let p = d.norm_squared() / (2.0 * sigma * sigma);
+        if p.is_finite() { p } else { f32::MAX }
+    }
+
+    /// Involved links that must touch Γ for a candidate to be valid: half of
+    /// them, at least two (or all, if fewer).
+    fn links_needed<const K: usize, const C: usize>(&self, model: &GraspModel<K, C>) -> u8 {
+        let n_involved = model.involved.iter().filter(|&&b| b).count() as u8;
+        n_involved.div_ceil(2).max(2).min(n_involved)
+    }
+
+    /// The grasp the hand reaches when it executes a candidate on Γ as a hand
+    /// does: the open hand (pre-grasp configuration) comes in along the
+    /// approach and stops short of Γ — backed off from `pose` by the least
+    /// distance (bisection, within `cfg.backoff`) at which it penetrates no
+    /// more than `cfg.max_penetrations` points — then each involved finger
+    /// closes along its closure line (open → `q`, continued up to
+    /// [`SEAT_OVERCLOSE`] times as far) until it touches Γ, or to `q` when it
+    /// touches nothing. `None` when even the fully backed-off open hand
+    /// penetrates. Needs the workspace of a [`Planner::prepare`] on `cloud`.
+    pub fn seat_hand<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+    ) -> Option<(Pose, HandConfig)> {
+        let open = pre_grasp_for(&model.pre_grasp, q);
+        let approach = pose.rotation * model.approach;
+        let n2 = approach.norm_squared();
+        if !(n2 > 0.5) || !n2.is_finite() {
+            return None;
+        }
+        let approach = approach / libm::sqrtf(n2);
+        let max = self.cfg.max_penetrations;
+        let at = |s: f32| {
+            let mut p = *pose;
+            p.translation.vector -= approach * s;
+            p
+        };
+        let clear = |s: f32| {
+            let boxes = self.hand.collision_boxes(&at(s), &open);
+            self.table_hits(&boxes) == 0
+                && self.penetrations(ws, cloud, &boxes, max.saturating_add(1)) <= max
+        };
+        let back = if clear(0.0) {
+            0.0
+        } else {
+            let reach = self.cfg.backoff.max(0.0);
+            if !reach.is_finite() || !clear(reach) {
+                return None;
+            }
+            let (mut lo, mut hi) = (0.0f32, reach);
+            for _ in 0..SETTLE_BISECTIONS {
+                let mid = 0.5 * (lo + hi);
+                if clear(mid) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            hi
+        };
+        let seated = at(back);
+        let mut out = open;
+        for f in Finger::ALL {
+            let fi = f.index();
+            let involved = (0..3).any(|k| model.involved[1 + 3 * fi + k]);
+            let line = |t: f32| HandConfig::lerp(&open, q, t);
+            let hits = |t: f32| {
+                let boxes = self.hand.finger_boxes(&seated, &line(t), f);
+                self.table_hits(&boxes) > 0 || self.penetrations(ws, cloud, &boxes, 1) > 0
+            };
+            let end = if involved { SEAT_OVERCLOSE } else { 1.0 };
+            // March along the line to the first contact, then bisect it.
+            let step = end / SEAT_MARCH as f32;
+            let first = (1..=SEAT_MARCH).find(|&k| hits(k as f32 * step));
+            let t = match first {
+                None => 1.0,
+                Some(k) => {
+                    let (mut lo, mut hi) = ((k - 1) as f32 * step, k as f32 * step);
+                    for _ in 0..SEAT_BISECTIONS {
+                        let mid = 0.5 * (lo + hi);
+                        if hits(mid) {
+                            hi = mid;
+                        } else {
+                            lo = mid;
+                        }
+                    }
+                    lo
+                }
+            };
+            out.q[fi] = line(t).q[fi];
+        }
+        Some((seated, out.clamped()))
     }
 
     /// Cloud points swept and table hits on the approach (waypoints before the
@@ -994,6 +1150,20 @@ pub fn pre_grasp_for(pre: &HandConfig, grasp: &HandConfig) -> HandConfig {
         pf[2] = pf[2].min(gf[2]);
     }
     p.clamped()
+}
+
+/// The mean of the points' positions (zero for none; non-finite points are
+/// skipped).
+fn centroid(cloud: &[SurfacePoint]) -> Vec3 {
+    let mut sum = Vec3::zeros();
+    let mut n = 0u32;
+    for p in cloud {
+        if is_finite3(&p.p) {
+            sum += p.p;
+            n += 1;
+        }
+    }
+    if n == 0 { sum } else { sum / n as f32 }
 }
 
 /// Sorts by score, best first; ties by stage-one index (a total order, so the

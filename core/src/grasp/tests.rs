@@ -486,3 +486,110 @@ fn a_surface_facing_back_across_a_cavity_does_not_hide_the_back() {
     assert!(solid * 8 < assumed, "{solid} vs {assumed} of {all}");
     assert!(2 * cavity > assumed, "{cavity} vs {assumed} of {all}");
 }
+
+/// Cloud points inside any of `boxes` (by more than the planner's margin).
+fn points_in(cloud: &[SurfacePoint], boxes: &[crate::hand::Obb], margin: f32) -> usize {
+    boxes
+        .iter()
+        .map(|b| {
+            cloud
+                .iter()
+                .filter(|p| b.contains_with_margin(&p.p, margin))
+                .count()
+        })
+        .sum()
+}
+
+#[test]
+fn a_hand_driven_into_the_cloud_is_seated_on_it_as_it_would_reach_it() {
+    let (m, cloud, demo) = learn(PINCH);
+    let d = Demonstration::parse(PINCH).unwrap();
+    let mut b = Buffers::new(cloud.len(), 1024, 10);
+    let mut ws = b.ws();
+    let planner = Planner::new(PlannerConfig::default());
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    let hand = crate::hand::HandModel::default();
+    let margin = planner.cfg.collision_margin;
+    let max = planner.cfg.max_penetrations as usize;
+    // The demonstrated grasp (from above) pushed 70 mm on along its approach,
+    // into the box (the open hand first meets it between 50 and 60 mm).
+    let approach = demo.rotation * m.approach;
+    let q = d.header.grasp;
+    let mut deep = demo;
+    deep.translation.vector += approach * 0.07;
+    let open = planner::pre_grasp_for(&m.pre_grasp, &q);
+    assert!(points_in(&cloud, &hand.collision_boxes(&deep, &open), margin) > 20);
+    let (seated, sq) = planner.seat_hand(&m, &ws, &cloud, &deep, &q).unwrap();
+    // Backed off along the approach only, to where the open hand meets the
+    // box, and no further than it had to: 1 mm less and the open hand is in.
+    assert_eq!(seated.rotation, deep.rotation);
+    let back = deep.translation.vector - seated.translation.vector;
+    let s = back.dot(&approach);
+    assert!((back - approach * s).norm() < 1e-5, "{back:?}");
+    assert!(s > 0.01 && s < 0.025, "backed off {s} m");
+    assert!(points_in(&cloud, &hand.collision_boxes(&seated, &open), margin) <= max);
+    let mut short = seated;
+    short.translation.vector += approach * 0.001;
+    assert!(points_in(&cloud, &hand.collision_boxes(&short, &open), margin) > max);
+    // Every finger closed from open until it touches, and no further: its own
+    // boxes hold no point, and the involved ones that stopped short of the
+    // planned configuration would go in a little further on.
+    for f in crate::hand::Finger::ALL {
+        let fi = f.index();
+        assert_eq!(
+            points_in(&cloud, &hand.finger_boxes(&seated, &sq, f), margin),
+            0
+        );
+        let involved = (0..3).any(|k| m.involved[1 + 3 * fi + k]);
+        if involved && sq.q[fi] != q.q[fi] {
+            let mut further = sq;
+            for dof in 1..3 {
+                further.q[fi][dof] += (q.q[fi][dof] - open.q[fi][dof]) * 0.05;
+            }
+            let further = further.clamped();
+            assert!(
+                points_in(&cloud, &hand.finger_boxes(&seated, &further, f), margin) > 0,
+                "finger {fi} stopped short of the cloud"
+            );
+        }
+    }
+    // The thumb and the index finger (the pinch's) touch the box again.
+    let pads = hand.pads(&seated, &sq);
+    for l in [
+        crate::hand::LinkId::finger(crate::hand::Finger::ALL[0], crate::hand::Phalanx::Distal),
+        crate::hand::LinkId::finger(crate::hand::Finger::ALL[1], crate::hand::Phalanx::Distal),
+    ] {
+        let near = cloud
+            .iter()
+            .map(|p| (p.p - pads[l.index()].point).norm())
+            .fold(f32::INFINITY, f32::min);
+        assert!(near < 0.015, "{l:?} pad {near} m from the cloud");
+    }
+}
+
+#[test]
+fn a_hand_buried_in_a_solid_cannot_be_seated() {
+    let (m, _, demo) = learn(PINCH);
+    // A solid block of points, 0.3 m a side, around the demonstrated hand.
+    let c = demo.translation.vector;
+    let mut cloud = Vec::new();
+    for i in 0..30 {
+        for j in 0..30 {
+            for k in 0..30 {
+                let o =
+                    Vec3::new(i as f32, j as f32, k as f32) * 0.01 - Vec3::new(0.145, 0.145, 0.145);
+                cloud.push(SurfacePoint::flat(c + o, Vec3::z()));
+            }
+        }
+    }
+    let mut b = Buffers::new(cloud.len(), 1024, 10);
+    let mut ws = b.ws();
+    let planner = Planner::new(PlannerConfig::default());
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    let d = Demonstration::parse(PINCH).unwrap();
+    assert!(
+        planner
+            .seat_hand(&m, &ws, &cloud, &demo, &d.header.grasp)
+            .is_none()
+    );
+}

@@ -1,4 +1,4 @@
-//! `gazegrasp bench grasp [--json] [--back-reach M] [--settle]`: planning
+//! `gazegrasp bench grasp [--json] [--back-reach M] [--settle] [--seat]`: planning
 //! time for ≥ 300 ranked candidates on a 20 000-point cloud (an analytic box,
 //! curvatures estimated from 1.5 cm neighbourhoods), for each grasp type.
 //! Target: under 1 s (release build).
@@ -59,17 +59,29 @@ pub fn bench_cloud() -> Vec<gazegrasp_core::surface::SurfacePoint> {
     c
 }
 
+/// The planner options the benchmark can turn on (all off: the defaults).
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Options {
+    /// `PlannerConfig::back_reach`, m.
+    pub back_reach: f32,
+    /// `PlannerConfig::settle_fingers`.
+    pub settle: bool,
+    /// `PlannerConfig::seat_hand`.
+    pub seat: bool,
+}
+
 /// Measures each grasp type `runs` times, with the default planner but for
-/// the back-of-surface reach and finger settling.
-pub fn measure(runs: usize, back_reach: f32, settle: bool) -> anyhow::Result<Vec<GraspBench>> {
+/// `opt`.
+pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
     let cloud = bench_cloud();
     let planner = Planner::new(PlannerConfig {
         table: Some(Plane {
             normal: Vec3::z(),
             offset: 0.0,
         }),
-        back_reach,
-        settle_fingers: settle,
+        back_reach: opt.back_reach,
+        settle_fingers: opt.settle,
+        seat_hand: opt.seat,
         ..PlannerConfig::default()
     });
     let mut out = Vec::new();
@@ -113,11 +125,14 @@ pub fn measure(runs: usize, back_reach: f32, settle: bool) -> anyhow::Result<Vec
 }
 
 /// Prints the benchmark.
-pub fn run(runs: usize, json: bool, back_reach: f32, settle: bool) -> anyhow::Result<()> {
-    if !(back_reach >= 0.0 && back_reach.is_finite()) {
-        anyhow::bail!("--back-reach must be a finite distance ≥ 0 m, got {back_reach}");
+pub fn run(runs: usize, json: bool, opt: Options) -> anyhow::Result<()> {
+    if !(opt.back_reach >= 0.0 && opt.back_reach.is_finite()) {
+        anyhow::bail!(
+            "--back-reach must be a finite distance ≥ 0 m, got {}",
+            opt.back_reach
+        );
     }
-    let b = measure(runs, back_reach, settle)?;
+    let b = measure(runs, opt)?;
     for r in &b {
         if json {
             println!("{}", serde_json::to_string(r)?);
@@ -138,13 +153,14 @@ pub fn run(runs: usize, json: bool, back_reach: f32, settle: bool) -> anyhow::Re
             );
             let s = &r.stats;
             println!(
-                "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {}; fingers settled on the cloud {}); moves accepted {}, link densities evaluated {}",
+                "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {}; fingers settled on the cloud {}, hands re-seated {}); moves accepted {}, link densities evaluated {}",
                 s.stage2,
                 s.rejected,
                 s.rejected_penetration,
                 s.rejected_table,
                 s.rejected_touch,
                 s.settled,
+                s.seated,
                 s.accepted,
                 s.link_evaluations
             );
