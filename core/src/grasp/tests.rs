@@ -593,3 +593,64 @@ fn a_hand_buried_in_a_solid_cannot_be_seated() {
             .is_none()
     );
 }
+
+#[test]
+fn the_centre_of_mass_option_only_reranks_by_the_distance_across_gravity() {
+    let (m, _, _) = learn(PINCH);
+    // The pinch's training box stretched to a bar along y, on the table:
+    // grasps along it all match the pinch alike.
+    let mut cloud = Vec::new();
+    synthetic::box_surface(
+        Vec3::new(0.01, 0.02, 0.04),
+        Vec3::new(0.015, 0.12, 0.04),
+        0.004,
+        false,
+        |p| cloud.push(p),
+    );
+    let run = |com_sigma: f32| {
+        let mut b = Buffers::new(cloud.len(), 2048, 600);
+        let mut ws = b.ws();
+        let mut out = vec![Candidate::ZERO; 60];
+        let planner = Planner::new(PlannerConfig {
+            table: Some(Plane {
+                normal: Vec3::z(),
+                offset: 0.0,
+            }),
+            query_samples: 2048,
+            com_sigma,
+            ..PlannerConfig::default()
+        });
+        let s = planner
+            .plan(&m, &cloud, &mut ws, &mut out, &mut Prng::new(5))
+            .unwrap();
+        out.truncate(s.candidates);
+        out
+    };
+    let plain = run(0.0);
+    let sigma = 0.02;
+    let near = run(sigma);
+    // Fewer valid candidates than the output holds: both hold them all.
+    assert!(plain.len() >= 3 && plain.len() < 60, "{}", plain.len());
+    assert_eq!(plain.len(), near.len());
+    let n = cloud.len() as f32;
+    let centroid = cloud.iter().fold(Vec3::zeros(), |a, p| a + p.p) / n;
+    let penalty = |c: &Candidate| {
+        let g = (c.world_from_hand * nalgebra::Point3::from(m.grasp_center)).coords - centroid;
+        (g.x * g.x + g.y * g.y) / (2.0 * sigma * sigma)
+    };
+    for c in &near {
+        let p = plain.iter().find(|p| p.origin == c.origin).unwrap();
+        assert_eq!(p.world_from_hand, c.world_from_hand);
+        let want = p.score - penalty(p);
+        assert!(
+            (c.score - want).abs() <= 1e-3 * want.abs().max(1.0),
+            "{} vs {want}",
+            c.score
+        );
+    }
+    assert!(near.windows(2).all(|w| w[0].score >= w[1].score));
+    // The best grasp is no further from the centroid than the plain best,
+    // and the ranking moved something.
+    assert!(penalty(&near[0]) <= penalty(&plain[0]));
+    assert!(near.iter().zip(&plain).any(|(a, b)| a.origin != b.origin));
+}

@@ -90,12 +90,15 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
         );
         for (t, s) in &run.stats {
             println!(
-                "  {}: {} ranked candidates (stage one {}, stage two {}, rejected {})",
+                "  {}: {} ranked candidates (stage one {}, stage two {}, rejected {}: penetration {}, table {}, too few links touching {})",
                 t.name(),
                 s.candidates,
                 s.stage1,
                 s.stage2,
-                s.rejected
+                s.rejected,
+                s.rejected_penetration,
+                s.rejected_table,
+                s.rejected_touch
             );
         }
         println!(
