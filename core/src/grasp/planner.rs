@@ -846,15 +846,7 @@ impl Planner {
             if hits(q) == 0 || hits(&open) > 0 {
                 continue;
             }
-            let (mut lo, mut hi) = (0.0f32, 1.0f32);
-            for _ in 0..SETTLE_BISECTIONS {
-                let mid = 0.5 * (lo + hi);
-                if hits(&at(mid)) == 0 {
-                    lo = mid;
-                } else {
-                    hi = mid;
-                }
-            }
+            let (lo, _) = bisect(0.0, 1.0, SETTLE_BISECTIONS, |t| hits(&at(t)) == 0);
             out.q[fi] = at(lo).q[fi];
         }
         out.clamped()
@@ -931,16 +923,7 @@ impl Planner {
             if !reach.is_finite() || !clear(reach) {
                 return None;
             }
-            let (mut lo, mut hi) = (0.0f32, reach);
-            for _ in 0..SETTLE_BISECTIONS {
-                let mid = 0.5 * (lo + hi);
-                if clear(mid) {
-                    hi = mid;
-                } else {
-                    lo = mid;
-                }
-            }
-            hi
+            bisect(reach, 0.0, SETTLE_BISECTIONS, clear).0
         };
         let seated = at(back);
         let mut out = open;
@@ -959,16 +942,8 @@ impl Planner {
             let t = match first {
                 None => 1.0,
                 Some(k) => {
-                    let (mut lo, mut hi) = ((k - 1) as f32 * step, k as f32 * step);
-                    for _ in 0..SEAT_BISECTIONS {
-                        let mid = 0.5 * (lo + hi);
-                        if hits(mid) {
-                            hi = mid;
-                        } else {
-                            lo = mid;
-                        }
-                    }
-                    lo
+                    let (lo, hi) = ((k - 1) as f32 * step, k as f32 * step);
+                    bisect(lo, hi, SEAT_BISECTIONS, |t| !hits(t)).0
                 }
             };
             out.q[fi] = line(t).q[fi];
@@ -1150,6 +1125,21 @@ pub fn pre_grasp_for(pre: &HandConfig, grasp: &HandConfig) -> HandConfig {
         pf[2] = pf[2].min(gf[2]);
     }
     p.clamped()
+}
+
+/// Bisection between a parameter `ok` where `test` holds and one, `bad`,
+/// where it does not (in either order): `steps` halvings, then the final
+/// pair `(ok, bad)`.
+fn bisect(mut ok: f32, mut bad: f32, steps: usize, test: impl Fn(f32) -> bool) -> (f32, f32) {
+    for _ in 0..steps {
+        let mid = 0.5 * (ok + bad);
+        if test(mid) {
+            ok = mid;
+        } else {
+            bad = mid;
+        }
+    }
+    (ok, bad)
 }
 
 /// The mean of the points' positions (zero for none; non-finite points are
