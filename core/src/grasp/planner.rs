@@ -12,7 +12,8 @@
 //!    Kopicki's planner: a cheap pass without the cloud-collision expert on many
 //!    candidates, then the full pass on the best tenth.
 //! 4. Ranking by the final E, minus a penalty for cloud points the hand sweeps
-//!    on its approach along τ. Candidates that penetrate the cloud, dip under
+//!    on its approach along τ and one for the grasp's distance from Γ's
+//!    centroid across gravity (`com_sigma`; ours, not Kopicki's). Candidates that penetrate the cloud, dip under
 //!    the table, or touch the cloud with fewer than half their involved links
 //!    are dropped: an empty result (no grasp) is a normal outcome.
 //!
@@ -143,7 +144,10 @@ pub struct PlannerConfig {
     /// Rank grasps near Γ's centroid (a stand-in for the object's centre of
     /// mass) first: the final score loses `d² / (2 com_sigma²)`, d the
     /// distance of the grasp centre from the centroid across gravity (the
-    /// table's normal; in 3-D without a table), m. 0, the default, is off.
+    /// table's normal; in 3-D without a table), m; 0 turns it off. Point
+    /// contacts cannot resist the weight's torque about the line through a
+    /// pinch, so grasps far from the centre of mass slip (README, "Where we
+    /// stand": 0.012, 0.02 and 0.03 each lifted nbv from 22 to 23–24 of 56).
     pub com_sigma: f32,
 }
 
@@ -172,7 +176,7 @@ impl Default for PlannerConfig {
             back_reach: 0.0,
             settle_fingers: false,
             seat_hand: false,
-            com_sigma: 0.0,
+            com_sigma: 0.02,
         }
     }
 }
