@@ -251,6 +251,76 @@ impl TrialSetup {
     }
 }
 
+/// The largest `query_samples` [`TrialSetup::apply_planner_options`] takes
+/// (each sample costs 2 × 16 slots of workspace).
+pub const MAX_QUERY_SAMPLES: usize = 1 << 16;
+
+impl TrialSetup {
+    /// Applies comma-separated `key=value` planner options (`run` and
+    /// `eval`'s `--planner`): `com_sigma=M`, `back_reach=M` (metres, finite,
+    /// ≥ 0), `seat_hand=on|off`, `settle_fingers=on|off`, `stage1_steps=N`,
+    /// `stage2_steps=N` (0 … 10 000) and `query_samples=N` (1 …
+    /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them). Nothing is
+    /// changed when any item is refused.
+    pub fn apply_planner_options(&mut self, list: &str) -> anyhow::Result<()> {
+        let mut planner = self.planner;
+        let mut caps = self.capacities;
+        for item in list.split(',').map(str::trim).filter(|i| !i.is_empty()) {
+            let (key, value) = item
+                .split_once('=')
+                .ok_or_else(|| anyhow!("planner option {item:?} is not key=value"))?;
+            let (key, value) = (key.trim(), value.trim());
+            let metres = || -> anyhow::Result<f32> {
+                let v: f32 = value
+                    .parse()
+                    .map_err(|_| anyhow!("{key} wants a distance in m, got {value:?}"))?;
+                if v.is_finite() && v >= 0.0 {
+                    Ok(v)
+                } else {
+                    Err(anyhow!(
+                        "{key} wants a finite distance ≥ 0 m, got {value:?}"
+                    ))
+                }
+            };
+            let on_off = || match value {
+                "on" | "true" => Ok(true),
+                "off" | "false" => Ok(false),
+                _ => Err(anyhow!("{key} wants on or off, got {value:?}")),
+            };
+            let count = |max: usize| -> anyhow::Result<usize> {
+                match value.parse::<usize>() {
+                    Ok(n) if n <= max => Ok(n),
+                    _ => Err(anyhow!(
+                        "{key} wants a whole number 0 … {max}, got {value:?}"
+                    )),
+                }
+            };
+            match key {
+                "com_sigma" => planner.com_sigma = metres()?,
+                "back_reach" => planner.back_reach = metres()?,
+                "seat_hand" => planner.seat_hand = on_off()?,
+                "settle_fingers" => planner.settle_fingers = on_off()?,
+                "stage1_steps" => planner.stage1_steps = count(10_000)?,
+                "stage2_steps" => planner.stage2_steps = count(10_000)?,
+                "query_samples" => {
+                    let n = count(MAX_QUERY_SAMPLES)?;
+                    if n == 0 {
+                        anyhow::bail!("query_samples wants at least 1");
+                    }
+                    planner.query_samples = n;
+                    caps.query_per_link = caps.query_per_link.max(n);
+                }
+                other => anyhow::bail!(
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, stage1_steps, stage2_steps, query_samples)"
+                ),
+            }
+        }
+        self.planner = planner;
+        self.capacities = caps;
+        Ok(())
+    }
+}
+
 /// What a trial produced.
 #[derive(Clone, Debug)]
 pub struct TrialReport {
@@ -937,4 +1007,57 @@ pub fn judge(scene: &Scene, plan: &GraspPlan) -> anyhow::Result<Judgement> {
     };
     let planned: Vec<LinkId> = plan.finger_normals.iter().map(|p| p.link).collect();
     Ok(Judge::new(JudgeConfig::default()).judge(&plan.trajectory, &world, &planned))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn setup() -> TrialSetup {
+        TrialSetup::new(gazegrasp_sim::scene::builtin_scene("mug1").unwrap(), 1)
+    }
+
+    #[test]
+    fn planner_options_set_what_they_name_and_grow_the_workspace() {
+        let mut s = setup();
+        s.apply_planner_options(
+            "com_sigma=0, seat_hand=on,settle_fingers=off,back_reach=0.1,stage1_steps=12,query_samples=8192",
+        )
+        .unwrap();
+        assert_eq!(s.planner.com_sigma, 0.0);
+        assert!(s.planner.seat_hand && !s.planner.settle_fingers);
+        assert_eq!(s.planner.back_reach, 0.1);
+        assert_eq!(s.planner.stage1_steps, 12);
+        assert_eq!(s.planner.query_samples, 8192);
+        assert_eq!(s.capacities.query_per_link, 8192);
+        // Fewer samples leave the workspace as it was; nothing is a no-op.
+        s.apply_planner_options("query_samples=100,").unwrap();
+        assert_eq!(s.capacities.query_per_link, 8192);
+        let before = (s.planner, s.capacities);
+        s.apply_planner_options("").unwrap();
+        assert_eq!((s.planner, s.capacities), before);
+    }
+
+    #[test]
+    fn a_refused_planner_option_changes_nothing() {
+        for bad in [
+            "com_sigma=-1",
+            "com_sigma=nan",
+            "back_reach=inf",
+            "seat_hand=maybe",
+            "stage2_steps=-3",
+            "query_samples=0",
+            "query_samples=1000000",
+            "bogus=1",
+            "com_sigma",
+            // A good item before a bad one is not applied either.
+            "com_sigma=0.5,seat_hand=2",
+        ] {
+            let mut s = setup();
+            let before = (s.planner, s.capacities);
+            let e = s.apply_planner_options(bad).unwrap_err().to_string();
+            assert!(!e.is_empty());
+            assert_eq!((s.planner, s.capacities), before, "{bad}: {e}");
+        }
+    }
 }

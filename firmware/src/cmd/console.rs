@@ -38,6 +38,9 @@ pub struct ConsoleArgs {
     /// Keep the objects at their built poses.
     #[arg(long)]
     pub no_jitter: bool,
+    /// Planner options, as `run --planner`.
+    #[arg(long)]
+    pub planner: Option<String>,
     /// Serve a serial port (e.g. /dev/ttyUSB0) instead of stdin/stdout.
     #[arg(long)]
     pub serial: Option<String>,
@@ -58,6 +61,7 @@ pub fn run(args: &ConsoleArgs) -> anyhow::Result<()> {
         grasp_type: args.grasp_type.clone(),
         noise: args.noise.clone(),
         no_jitter: args.no_jitter,
+        planner: args.planner.clone(),
         json: false,
     };
     let setup = setup_from(&run_args)?;

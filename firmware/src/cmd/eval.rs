@@ -63,6 +63,10 @@ pub struct EvalArgs {
     /// do not report its figures.
     #[arg(long)]
     pub quick: bool,
+    /// Planner options for every trial, comma-separated key=value (as
+    /// `run --planner`), e.g. com_sigma=0 or seat_hand=on.
+    #[arg(long)]
+    pub planner: Option<String>,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -314,6 +318,9 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     };
     if a.quick {
         make_quick(&mut base);
+    }
+    if let Some(p) = &a.planner {
+        base.apply_planner_options(p)?;
     }
     let models = learn_models(&GraspType::ALL)?;
     let jobs = a

@@ -37,6 +37,11 @@ pub struct RunArgs {
     /// Keep the scene's object pose (no per-trial jitter).
     #[arg(long)]
     pub no_jitter: bool,
+    /// Planner options, comma-separated key=value: com_sigma=M,
+    /// back_reach=M, seat_hand=on|off, settle_fingers=on|off,
+    /// stage1_steps=N, stage2_steps=N, query_samples=N.
+    #[arg(long)]
+    pub planner: Option<String>,
     /// Print the trace as JSON lines and a final summary object.
     #[arg(long)]
     pub json: bool,
@@ -54,6 +59,7 @@ impl Default for RunArgs {
             grasp_type: "all".into(),
             noise: "on".into(),
             no_jitter: false,
+            planner: None,
             json: false,
         }
     }
@@ -132,6 +138,9 @@ pub fn setup_from(args: &RunArgs) -> anyhow::Result<TrialSetup> {
     setup.noise = parse_on_off("noise", &args.noise)?;
     if args.no_jitter {
         setup.jitter = None;
+    }
+    if let Some(p) = &args.planner {
+        setup.apply_planner_options(p)?;
     }
     Ok(setup)
 }
