@@ -13,9 +13,10 @@
 //!    candidates, then the full pass on the best tenth.
 //! 4. Ranking by the final E, minus a penalty for cloud points the hand sweeps
 //!    on its approach along τ and one for the grasp's distance from Γ's
-//!    centroid across gravity (`com_sigma`; ours, not Kopicki's). Candidates that penetrate the cloud, dip under
-//!    the table, or touch the cloud with fewer than half their involved links
-//!    are dropped: an empty result (no grasp) is a normal outcome.
+//!    centroid across gravity (`com_sigma`; ours, not Kopicki's). Candidates
+//!    that penetrate the cloud, dip under the table, or touch the cloud with
+//!    fewer than half their involved links are dropped: an empty result (no
+//!    grasp) is a normal outcome.
 //!
 //! Every random draw comes from the [`Prng`] passed in; each candidate uses its
 //! own derived stream, so results do not depend on evaluation order.
@@ -138,8 +139,9 @@ pub struct PlannerConfig {
     pub settle_fingers: bool,
     /// After stage two, seat each invalid candidate the way the hand would
     /// reach it ([`Planner::seat_hand`]): back the open hand off along its
-    /// approach until it is clear of Γ, then close each finger until it
-    /// touches. Off by default.
+    /// approach until it is clear of Γ and the table, then close each finger
+    /// until it touches. Off by default (more valid candidates on the bench,
+    /// no gain in trials: README, "Where we stand").
     pub seat_hand: bool,
     /// Rank grasps near Γ's centroid (a stand-in for the object's centre of
     /// mass) first: the final score loses `d² / (2 com_sigma²)`, d the
@@ -889,11 +891,12 @@ impl Planner {
     /// does: the open hand (pre-grasp configuration) comes in along the
     /// approach and stops short of Γ — backed off from `pose` by the least
     /// distance (bisection, within `cfg.backoff`) at which it penetrates no
-    /// more than `cfg.max_penetrations` points — then each involved finger
-    /// closes along its closure line (open → `q`, continued up to
-    /// [`SEAT_OVERCLOSE`] times as far) until it touches Γ, or to `q` when it
-    /// touches nothing. `None` when even the fully backed-off open hand
-    /// penetrates. Needs the workspace of a [`Planner::prepare`] on `cloud`.
+    /// more than `cfg.max_penetrations` points and stays above the table —
+    /// then each finger closes along its closure line (open → `q`; for the
+    /// involved fingers continued up to [`SEAT_OVERCLOSE`] times as far)
+    /// until it touches Γ or the table, or to `q` when it touches nothing.
+    /// `None` when even the fully backed-off open hand is not clear. Needs
+    /// the workspace of a [`Planner::prepare`] on `cloud`.
     pub fn seat_hand<const K: usize, const C: usize>(
         &self,
         model: &GraspModel<K, C>,
