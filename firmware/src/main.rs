@@ -69,6 +69,9 @@ enum BenchWhat {
         /// Re-seat invalid candidates: back off, close to contact (the planner's `seat_hand`).
         #[arg(long)]
         seat: bool,
+        /// Judge touching per finger (the planner's `touch_fingers`).
+        #[arg(long)]
+        touch_fingers: bool,
     },
     /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
     Map(cmd::bench::BenchMapArgs),
@@ -115,6 +118,7 @@ fn main() -> std::process::ExitCode {
                     back_reach,
                     settle,
                     seat,
+                    touch_fingers,
                 } => cmd::bench_grasp::run(
                     runs,
                     json,
@@ -122,6 +126,7 @@ fn main() -> std::process::ExitCode {
                         back_reach,
                         settle,
                         seat,
+                        touch_fingers,
                     },
                 ),
             },

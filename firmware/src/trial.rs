@@ -258,7 +258,8 @@ pub const MAX_QUERY_SAMPLES: usize = 1 << 16;
 impl TrialSetup {
     /// Applies comma-separated `key=value` planner options (`run` and
     /// `eval`'s `--planner`): `com_sigma=M`, `back_reach=M` (metres, finite,
-    /// ≥ 0), `seat_hand=on|off`, `settle_fingers=on|off`, `stage1_steps=N`,
+    /// ≥ 0), `seat_hand=on|off`, `settle_fingers=on|off`,
+    /// `touch_fingers=on|off`, `stage1_steps=N`,
     /// `stage2_steps=N` (0 … 10 000) and `query_samples=N` (1 …
     /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them). Nothing is
     /// changed when any item is refused.
@@ -300,6 +301,7 @@ impl TrialSetup {
                 "back_reach" => planner.back_reach = metres()?,
                 "seat_hand" => planner.seat_hand = on_off()?,
                 "settle_fingers" => planner.settle_fingers = on_off()?,
+                "touch_fingers" => planner.touch_fingers = on_off()?,
                 "stage1_steps" => planner.stage1_steps = count(10_000)?,
                 "stage2_steps" => planner.stage2_steps = count(10_000)?,
                 "query_samples" => {
@@ -311,7 +313,7 @@ impl TrialSetup {
                     caps.query_per_link = caps.query_per_link.max(n);
                 }
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, stage1_steps, stage2_steps, query_samples)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, query_samples)"
                 ),
             }
         }
@@ -1021,11 +1023,11 @@ mod tests {
     fn planner_options_set_what_they_name_and_grow_the_workspace() {
         let mut s = setup();
         s.apply_planner_options(
-            "com_sigma=0, seat_hand=on,settle_fingers=off,back_reach=0.1,stage1_steps=12,query_samples=8192",
+            "com_sigma=0, seat_hand=on,settle_fingers=off,touch_fingers=on,back_reach=0.1,stage1_steps=12,query_samples=8192",
         )
         .unwrap();
         assert_eq!(s.planner.com_sigma, 0.0);
-        assert!(s.planner.seat_hand && !s.planner.settle_fingers);
+        assert!(s.planner.seat_hand && !s.planner.settle_fingers && s.planner.touch_fingers);
         assert_eq!(s.planner.back_reach, 0.1);
         assert_eq!(s.planner.stage1_steps, 12);
         assert_eq!(s.planner.query_samples, 8192);

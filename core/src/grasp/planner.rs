@@ -28,7 +28,8 @@ use super::model::GraspModel;
 use super::occupancy::Occupancy;
 use super::query::{QueryConfig, QueryDensity, QueryKernel};
 use crate::hand::{
-    Finger, HAND_BOXES, HandConfig, HandModel, LINK_BOXES, LINKS, LinkId, Trajectory, Waypoint,
+    FINGERS, Finger, HAND_BOXES, HandConfig, HandModel, LINK_BOXES, LINKS, LinkId, Trajectory,
+    Waypoint,
 };
 use crate::math::{Aabb, Pose, Rot3, Vec3, is_finite3};
 use crate::rng::Prng;
@@ -151,6 +152,13 @@ pub struct PlannerConfig {
     /// pinch, so grasps far from the centre of mass slip (README, "Where we
     /// stand": 0.012, 0.02 and 0.03 each lifted nbv from 22 to 23–24 of 56).
     pub com_sigma: f32,
+    /// Judge touching per finger: a candidate is valid when every involved
+    /// finger touches Γ with one of its involved links, rather than when half
+    /// the involved links do (the default). Suits seated grasps, whose
+    /// fingers stop at their first contact with one link on the surface.
+    /// Off by default (with `seat_hand`, bench pinch ≈ 230 valid of 300; in
+    /// trials no gain: README, "Where we stand").
+    pub touch_fingers: bool,
 }
 
 impl Default for PlannerConfig {
@@ -179,6 +187,7 @@ impl Default for PlannerConfig {
             settle_fingers: false,
             seat_hand: false,
             com_sigma: 0.02,
+            touch_fingers: false,
         }
     }
 }
@@ -202,7 +211,8 @@ pub struct Candidate {
     pub approach_hits: u16,
     /// Hand boxes under the table at the grasp or on the approach.
     pub table_hits: u16,
-    /// Involved links whose pad touches the cloud.
+    /// Involved links whose pad touches the cloud (with
+    /// `PlannerConfig::touch_fingers`: involved fingers touching it).
     pub touching: u8,
     /// Index of the candidate in stage one (tie-breaker, provenance).
     pub origin: u32,
@@ -441,7 +451,7 @@ impl Planner {
         // Stage two: the best tenth (at least the output size), with collisions.
         let n2 = (filled / 10).max(out.len()).min(filled);
         stats.stage2 = n2;
-        let need = self.links_needed(model);
+        let need = self.touch_needed(model);
         let centroid = centroid(cloud);
         for i in 0..n2 {
             let c = ws.stage1[i];
@@ -880,9 +890,17 @@ impl Planner {
         if p.is_finite() { p } else { f32::MAX }
     }
 
-    /// Involved links that must touch Γ for a candidate to be valid: half of
-    /// them, at least two (or all, if fewer).
-    fn links_needed<const K: usize, const C: usize>(&self, model: &GraspModel<K, C>) -> u8 {
+    /// How much of the hand must touch Γ for a candidate to be valid, in the
+    /// unit of [`Planner::touch_count`]: half the involved links, at least
+    /// two (or all, if fewer); with `cfg.touch_fingers`, every involved
+    /// finger.
+    pub fn touch_needed<const K: usize, const C: usize>(&self, model: &GraspModel<K, C>) -> u8 {
+        if self.cfg.touch_fingers {
+            return Finger::ALL
+                .iter()
+                .filter(|f| finger_involved(model, f.index()))
+                .count() as u8;
+        }
         let n_involved = model.involved.iter().filter(|&&b| b).count() as u8;
         n_involved.div_ceil(2).max(2).min(n_involved)
     }
@@ -936,7 +954,7 @@ impl Planner {
         let mut out = open;
         for f in Finger::ALL {
             let fi = f.index();
-            let involved = (0..3).any(|k| model.involved[1 + 3 * fi + k]);
+            let involved = finger_involved(model, fi);
             let line = |t: f32| HandConfig::lerp(&open, q, t);
             let hits = |t: f32| {
                 let boxes = self.hand.finger_boxes(&seated, &line(t), f);
@@ -984,7 +1002,21 @@ impl Planner {
         )
     }
 
-    /// Involved links whose pad is within the touch distance of a cloud point.
+    /// How much of the hand touches Γ (after [`Planner::prepare`] on
+    /// `cloud`): the involved links whose pad is within the touch distance of
+    /// a cloud point, or with `cfg.touch_fingers` the involved fingers with
+    /// such a link. Compare with [`Planner::touch_needed`].
+    pub fn touch_count<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+    ) -> u8 {
+        self.touching(model, ws, cloud, pose, q)
+    }
+
     fn touching<const K: usize, const C: usize>(
         &self,
         model: &GraspModel<K, C>,
@@ -996,6 +1028,7 @@ impl Planner {
         let pads = self.hand.pads(pose, q);
         let r = self.cfg.touch_distance;
         let mut n = 0;
+        let mut fingers = [false; FINGERS];
         for l in 0..LINKS {
             if !model.involved[l] {
                 continue;
@@ -1017,8 +1050,17 @@ impl Planner {
                 },
             );
             n += hit as u8;
+            if hit && l > 0 {
+                if let Some(f) = fingers.get_mut((l - 1) / 3) {
+                    *f = true;
+                }
+            }
         }
-        n
+        if self.cfg.touch_fingers {
+            fingers.iter().filter(|&&b| b).count() as u8
+        } else {
+            n
+        }
     }
 
     /// The reach-to-grasp trajectory τ of a grasp: approach along the model's
@@ -1132,6 +1174,11 @@ pub fn pre_grasp_for(pre: &HandConfig, grasp: &HandConfig) -> HandConfig {
         pf[2] = pf[2].min(gf[2]);
     }
     p.clamped()
+}
+
+/// Whether any link of finger `fi` is involved in the grasp type.
+fn finger_involved<const K: usize, const C: usize>(model: &GraspModel<K, C>, fi: usize) -> bool {
+    (0..3).any(|k| model.involved.get(1 + 3 * fi + k).copied().unwrap_or(false))
 }
 
 /// Bisection between a parameter `ok` where `test` holds and one, `bad`,

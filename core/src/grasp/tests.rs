@@ -654,3 +654,43 @@ fn the_centre_of_mass_option_only_reranks_by_the_distance_across_gravity() {
     assert!(penalty(&near[0]) <= penalty(&plain[0]));
     assert!(near.iter().zip(&plain).any(|(a, b)| a.origin != b.origin));
 }
+
+#[test]
+fn touching_per_finger_needs_every_involved_finger_on_the_cloud() {
+    let (m, cloud, demo) = learn(PINCH);
+    let d = Demonstration::parse(PINCH).unwrap();
+    let mut b = Buffers::new(cloud.len(), 1024, 10);
+    let mut ws = b.ws();
+    let links = Planner::new(PlannerConfig::default());
+    let fingers = Planner::new(PlannerConfig {
+        touch_fingers: true,
+        ..PlannerConfig::default()
+    });
+    links.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    let involved_fingers = crate::hand::Finger::ALL
+        .iter()
+        .filter(|f| (0..3).any(|k| m.involved[1 + 3 * f.index() + k]))
+        .count() as u8;
+    assert_eq!(fingers.touch_needed(&m), involved_fingers);
+    assert!(involved_fingers >= 2);
+    let n_links = m.involved.iter().filter(|&&b| b).count() as u8;
+    assert_eq!(
+        links.touch_needed(&m),
+        n_links.div_ceil(2).max(2).min(n_links)
+    );
+    // The demonstration touches with every involved finger.
+    let q = d.header.grasp;
+    assert_eq!(
+        fingers.touch_count(&m, &ws, &cloud, &demo, &q),
+        involved_fingers
+    );
+    let on_links = links.touch_count(&m, &ws, &cloud, &demo, &q);
+    assert!(on_links >= links.touch_needed(&m));
+    // Swing the middle finger wide open, off the box: one finger fewer, and
+    // the link count drops by what that finger had touching.
+    let mut off = q;
+    off.q[2] = [-0.26, 0.0, 0.0];
+    let c = fingers.touch_count(&m, &ws, &cloud, &demo, &off);
+    assert_eq!(c, involved_fingers - 1);
+    assert!(links.touch_count(&m, &ws, &cloud, &demo, &off) < on_links);
+}

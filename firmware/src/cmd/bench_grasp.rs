@@ -1,4 +1,4 @@
-//! `gazegrasp bench grasp [--json] [--back-reach M] [--settle] [--seat]`: planning
+//! `gazegrasp bench grasp [--json] [--back-reach M] [--settle] [--seat] [--touch-fingers]`: planning
 //! time for ≥ 300 ranked candidates on a 20 000-point cloud (an analytic box,
 //! curvatures estimated from 1.5 cm neighbourhoods), for each grasp type.
 //! Target: under 1 s (release build).
@@ -68,6 +68,8 @@ pub struct Options {
     pub settle: bool,
     /// `PlannerConfig::seat_hand`.
     pub seat: bool,
+    /// `PlannerConfig::touch_fingers`.
+    pub touch_fingers: bool,
 }
 
 /// Measures each grasp type `runs` times, with the default planner but for
@@ -82,6 +84,7 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
         back_reach: opt.back_reach,
         settle_fingers: opt.settle,
         seat_hand: opt.seat,
+        touch_fingers: opt.touch_fingers,
         ..PlannerConfig::default()
     });
     let mut out = Vec::new();

@@ -39,7 +39,7 @@ pub struct RunArgs {
     pub no_jitter: bool,
     /// Planner options, comma-separated key=value: com_sigma=M,
     /// back_reach=M, seat_hand=on|off, settle_fingers=on|off,
-    /// stage1_steps=N, stage2_steps=N, query_samples=N.
+    /// touch_fingers=on|off, stage1_steps=N, stage2_steps=N, query_samples=N.
     #[arg(long)]
     pub planner: Option<String>,
     /// Print the trace as JSON lines and a final summary object.
