@@ -484,7 +484,7 @@ impl Planner {
             };
             let (pose, q, e) = if self.cfg.seat_hand
                 && (e.penetrations > self.cfg.max_penetrations
-                    || self.touching(model, ws, cloud, &pose, &q) < need)
+                    || self.touch_count(model, ws, cloud, &pose, &q) < need)
             {
                 match self.seat_hand(model, ws, cloud, &pose, &q) {
                     Some((sp, sq)) => {
@@ -499,7 +499,7 @@ impl Planner {
                 (pose, q, e)
             };
             let (approach_hits, approach_table) = self.approach_hits(model, ws, cloud, &pose, &q);
-            let touching = self.touching(model, ws, cloud, &pose, &q);
+            let touching = self.touch_count(model, ws, cloud, &pose, &q);
             ws.stage1[i] = Candidate {
                 world_from_hand: pose,
                 config: q,
@@ -1007,17 +1007,6 @@ impl Planner {
     /// a cloud point, or with `cfg.touch_fingers` the involved fingers with
     /// such a link. Compare with [`Planner::touch_needed`].
     pub fn touch_count<const K: usize, const C: usize>(
-        &self,
-        model: &GraspModel<K, C>,
-        ws: &PlannerWorkspace<'_>,
-        cloud: &[SurfacePoint],
-        pose: &Pose,
-        q: &HandConfig,
-    ) -> u8 {
-        self.touching(model, ws, cloud, pose, q)
-    }
-
-    fn touching<const K: usize, const C: usize>(
         &self,
         model: &GraspModel<K, C>,
         ws: &PlannerWorkspace<'_>,
