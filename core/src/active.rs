@@ -33,7 +33,7 @@ use crate::controller::{
 };
 use crate::depth::DepthFrame;
 use crate::grasp::{
-    Candidate, ContactConfig, GraspModel, GraspPlan, Planner, PlannerWorkspace, QueryKernel,
+    Candidate, ContactConfig, Fork, GraspModel, GraspPlan, Planner, PlannerWorkspace, QueryKernel,
 };
 use crate::hand::{HAND_BOXES, HandConfig, LINK_BOXES, LINKS, Obb, Waypoint};
 use crate::math::{Aabb, Pose, Vec3, pose_is_finite};
@@ -159,6 +159,9 @@ pub struct ActiveStorage<'s> {
     pub zbuffer: &'s mut [ZEntry],
     /// Grasps held for T (one slot each).
     pub grasps: &'s mut [Option<GraspPlan>],
+    /// Runs the planner's stages (`&Sequential` on a single core; a host's
+    /// threads otherwise: the plans are the same, bit for bit).
+    pub fork: &'s (dyn Fork + Sync),
 }
 
 /// The production backend. See the module docs.
@@ -184,6 +187,7 @@ pub struct ActiveVision<'s, const K: usize = 96, const C: usize = 24> {
     block: &'s mut [Cell],
     zbuffer: &'s mut [ZEntry],
     grasps: &'s mut [Option<GraspPlan>],
+    fork: &'s (dyn Fork + Sync),
     gain: GainTable,
     sensor: SensorModel,
     occupied_l: f32,
@@ -278,6 +282,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             block: storage.block,
             zbuffer: storage.zbuffer,
             grasps: storage.grasps,
+            fork: storage.fork,
             gain: GainTable::new(&sensor),
             sensor,
             occupied_l,
@@ -698,7 +703,14 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         // Plan with every grasp type; keep the best-scoring candidate.
         let mut best: Option<(usize, Candidate, usize)> = None;
         for (mi, model) in self.models.iter().enumerate() {
-            let n = match planner.plan(model, cloud, &mut self.workspace, self.candidates, rng) {
+            let n = match planner.plan_forked(
+                model,
+                cloud,
+                &mut self.workspace,
+                self.candidates,
+                rng,
+                self.fork,
+            ) {
                 Ok(stats) => stats.candidates,
                 Err(_) => return Err(BackendError::Capacity),
             };

@@ -72,6 +72,9 @@ enum BenchWhat {
         /// Judge touching per finger (the planner's `touch_fingers`).
         #[arg(long)]
         touch_fingers: bool,
+        /// Threads for the plan's stages (default: every core; the plans are the same).
+        #[arg(long)]
+        threads: Option<usize>,
     },
     /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
     Map(cmd::bench::BenchMapArgs),
@@ -119,6 +122,7 @@ fn main() -> std::process::ExitCode {
                     settle,
                     seat,
                     touch_fingers,
+                    threads,
                 } => cmd::bench_grasp::run(
                     runs,
                     json,
@@ -127,6 +131,9 @@ fn main() -> std::process::ExitCode {
                         settle,
                         seat,
                         touch_fingers,
+                        threads: threads.unwrap_or_else(|| {
+                            gazegrasp_sim::threads::Threads::available().count()
+                        }),
                     },
                 ),
             },

@@ -36,6 +36,7 @@ use gazegrasp_sim::faults::{FaultPlan, FaultyArm, FaultyCamera, FaultyHand, Inje
 use gazegrasp_sim::hand_device::SimHand;
 use gazegrasp_sim::judge::{Judge, JudgeConfig, JudgeWorld, Judgement};
 use gazegrasp_sim::scene::{PoseJitter, Scene};
+use gazegrasp_sim::threads::Threads;
 
 use crate::runner::{Executable, Runner};
 
@@ -126,6 +127,7 @@ pub struct HostStorage {
     block: Vec<Cell>,
     zbuffer: Vec<ZEntry>,
     grasps: Vec<Option<GraspPlan>>,
+    threads: Threads,
 }
 
 impl HostStorage {
@@ -156,7 +158,14 @@ impl HostStorage {
             block: vec![Cell::EMPTY; caps.block],
             zbuffer: vec![ZEntry::EMPTY; caps.virtual_pixels],
             grasps: vec![None; caps.grasps],
+            threads: Threads::default(),
         }
+    }
+
+    /// Plans on up to `n` threads from now on (one by default; the plans are
+    /// the same whatever the number, only the wall time changes).
+    pub fn set_threads(&mut self, n: usize) {
+        self.threads = Threads::new(n);
     }
 
     /// Lends every buffer.
@@ -183,6 +192,7 @@ impl HostStorage {
             block: &mut self.block,
             zbuffer: &mut self.zbuffer,
             grasps: &mut self.grasps,
+            fork: &self.threads,
         }
     }
 }
@@ -220,6 +230,9 @@ pub struct TrialSetup {
     /// to every trial; the camera's and the hand's to the simulated camera
     /// and hand of [`run_trial`] and [`run_trial_observed`].
     pub faults: Option<FaultPlan>,
+    /// Threads the grasp planner may use (1 by default). Only the wall time
+    /// depends on it: the trace is the same, bit for bit.
+    pub threads: usize,
 }
 
 /// The simulated Carmine's image size.
@@ -247,6 +260,7 @@ impl TrialSetup {
             camera: CameraMode::Vga,
             planner: PlannerConfig::default(),
             faults: None,
+            threads: 1,
         }
     }
 }
@@ -642,6 +656,7 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
             ));
         }
         let planner = Planner::new(setup.planner);
+        storage.set_threads(setup.threads);
         let backend =
             ActiveVision::new(setup.active, views.clone(), models, planner, storage.lend())
                 .map_err(|e| anyhow!("backend: {e}"))?;

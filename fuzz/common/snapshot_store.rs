@@ -75,6 +75,7 @@ pub fn controller() -> Controller<ActiveVision<'static>> {
         block: lend(8192, Cell::EMPTY),
         zbuffer: lend(40 * 30, ZEntry::EMPTY),
         grasps: lend(GRASPS, None::<GraspPlan>),
+        fork: &gazegrasp_core::grasp::Sequential,
     };
     let backend = ActiveVision::new(
         ActiveConfig::standard(),

@@ -6,7 +6,7 @@ use crate::capture::{CaptureError, capture_view};
 use crate::judge::{Judge, JudgeWorld, Judgement};
 use crate::scene::Scene;
 use gazegrasp_core::grasp::{
-    Candidate, ContactConfig, Demonstration, GraspModel, GraspPlan, GraspType, LearnConfig,
+    Candidate, ContactConfig, Demonstration, Fork, GraspModel, GraspPlan, GraspType, LearnConfig,
     OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace, QueryKernel,
 };
 use gazegrasp_core::hand::LINKS;
@@ -181,13 +181,16 @@ pub struct GraspRun {
 }
 
 /// Plans each type in `types` on `cloud` with up to `capacity` candidates per
-/// type, merges the rankings by score, and describes the best.
+/// type, merges the rankings by score, and describes the best. `fork` runs the
+/// planner's stages ([`crate::threads::Threads`] for the host's cores; the
+/// result does not depend on it).
 pub fn plan(
     planner: &Planner,
     cloud: &[SurfacePoint],
     types: &[GraspType],
     capacity: usize,
     seed: u64,
+    fork: &dyn Fork,
 ) -> Result<GraspRun, String> {
     let mut ranked = Vec::new();
     let mut stats = Vec::new();
@@ -199,7 +202,7 @@ pub fn plan(
         let mut out = vec![Candidate::ZERO; capacity];
         let mut rng = Prng::derive(seed, &[0x4752_5350, t as u64]);
         let s = planner
-            .plan(&m, cloud, &mut ws, &mut out, &mut rng)
+            .plan_forked(&m, cloud, &mut ws, &mut out, &mut rng, fork)
             .map_err(|e| e.to_string())?;
         ranked.extend(out[..s.candidates].iter().map(|c| (t, *c)));
         stats.push((t, s));

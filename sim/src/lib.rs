@@ -51,3 +51,4 @@ pub mod mesh_io;
 pub mod objects;
 pub mod scene;
 pub mod scene_file;
+pub mod threads;

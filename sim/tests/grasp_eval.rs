@@ -5,6 +5,7 @@ use gazegrasp_sim::grasp_plan::{judge_plan, object_cloud, plan, scene_planner};
 use gazegrasp_sim::judge::Verdict;
 use gazegrasp_sim::objects::BUILTIN_OBJECTS;
 use gazegrasp_sim::scene::object_scene;
+use gazegrasp_sim::threads::Threads;
 
 fn evaluate(name: &str) -> (String, String, usize, usize) {
     let obj = BUILTIN_OBJECTS.iter().find(|o| o.name == name).unwrap();
@@ -12,7 +13,7 @@ fn evaluate(name: &str) -> (String, String, usize, usize) {
     let views: Vec<usize> = (0..34).collect();
     let cloud = object_cloud(&scene, &views, 1, 0.003).unwrap();
     let planner = scene_planner(&scene);
-    let run = plan(&planner, &cloud, &GraspType::ALL, 300, 1).unwrap();
+    let run = plan(&planner, &cloud, &GraspType::ALL, 300, 1, &Threads::new(2)).unwrap();
     match &run.chosen {
         None => ("no_grasp".into(), "no grasp".into(), cloud.len(), 0),
         Some((t, p)) => {

@@ -11,6 +11,7 @@
 //!   two-stage, ranked candidates ([`Planner::plan`]).
 //! - [`contacts`]: the chosen grasp's contacts C, τ and F_τ
 //!   ([`Planner::describe`]).
+//! - [`fork`]: the plan's stages in chunks, for a host's threads ([`Fork`]).
 //! - [`grid`]: the fixed-capacity spatial grid the planner queries.
 //! - [`fastexp`]: the fast `exp` of the kernel sums.
 //! - [`occupancy`]: a bitmap of Γ, for where the back of a surface was seen.
@@ -30,6 +31,7 @@
 pub mod contacts;
 pub mod demo;
 pub mod fastexp;
+pub mod fork;
 pub mod grid;
 pub mod model;
 pub mod occupancy;
@@ -39,6 +41,7 @@ pub mod synthetic;
 
 pub use contacts::{CONTACT_CAPACITY, Contact, ContactConfig, GraspPlan};
 pub use demo::{DemoError, DemoHeader, Demonstration, GraspType};
+pub use fork::{Chunk, FORK_CHUNKS, Fork, Sequential};
 pub use model::{
     ConfigModel, ContactKernel, ContactModel, GraspModel, LearnConfig, LearnError, point_frame,
 };

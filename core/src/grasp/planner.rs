@@ -23,6 +23,7 @@
 // Parallel per-link arrays are indexed together; index loops read clearer.
 #![allow(clippy::needless_range_loop)]
 
+use super::fork::{Chunk, Fork, Sequential, run_chunks};
 use super::grid::SortedGrid;
 use super::model::GraspModel;
 use super::occupancy::Occupancy;
@@ -348,6 +349,42 @@ pub struct Planner {
     pub cfg: PlannerConfig,
 }
 
+impl PlanStats {
+    /// Adds every counter of `o` to this one's (saturating): the statistics
+    /// of a plan are the sums over its chunks ([`super::fork`]).
+    pub fn absorb(&mut self, o: &PlanStats) {
+        let PlanStats {
+            candidates,
+            valid,
+            stage1,
+            stage2,
+            rejected,
+            rejected_penetration,
+            rejected_table,
+            rejected_touch,
+            settled,
+            seated,
+            evaluations,
+            accepted,
+            link_evaluations,
+        } = *o;
+        let add = |a: &mut usize, b: usize| *a = a.saturating_add(b);
+        add(&mut self.candidates, candidates);
+        add(&mut self.valid, valid);
+        add(&mut self.stage1, stage1);
+        add(&mut self.stage2, stage2);
+        add(&mut self.rejected, rejected);
+        add(&mut self.rejected_penetration, rejected_penetration);
+        add(&mut self.rejected_table, rejected_table);
+        add(&mut self.rejected_touch, rejected_touch);
+        add(&mut self.settled, settled);
+        add(&mut self.seated, seated);
+        add(&mut self.evaluations, evaluations);
+        add(&mut self.accepted, accepted);
+        add(&mut self.link_evaluations, link_evaluations);
+    }
+}
+
 #[derive(Clone, Copy, Debug, Default)]
 struct Energy {
     total: f32,
@@ -382,6 +419,22 @@ impl Planner {
         out: &mut [Candidate],
         rng: &mut Prng,
     ) -> Result<PlanStats, GraspError> {
+        self.plan_forked(model, cloud, ws, out, rng, &Sequential)
+    }
+
+    /// [`Planner::plan`] with its two stages split into chunks run by `fork`
+    /// (on a host's threads, say). The result is the same as `plan`'s, bit
+    /// for bit, whatever the fork does with the chunks as long as it runs
+    /// each once ([`super::fork`]).
+    pub fn plan_forked<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        cloud: &[SurfacePoint],
+        ws: &mut PlannerWorkspace<'_>,
+        out: &mut [Candidate],
+        rng: &mut Prng,
+        fork: &dyn Fork,
+    ) -> Result<PlanStats, GraspError> {
         let mut stats = PlanStats::default();
         let seed = rng.next_u64();
         let any = self.prepare(model, cloud, ws, seed)?;
@@ -398,124 +451,60 @@ impl Planner {
             self.cfg.stage1_candidates
         }
         .min(ws.stage1.len());
-        let mut filled = 0;
-        for i in 0..n1 {
-            let mut r = Prng::derive(seed, &[2, i as u64]);
-            let Some(&link) = seeds.get(r.below(seeds.len() as u32) as usize) else {
-                continue;
-            };
-            let Some(k) = ws.query[link].sample(&mut r) else {
-                continue;
-            };
-            let world_from_link = Pose::from_parts(k.pos.into(), k.rot);
-            let u = 0.55 + 0.6 * r.next_f32();
-            let mut q = model.config.at(u / (1.0 + 0.15));
-            for f in q.q.iter_mut() {
-                for v in f.iter_mut().skip(1) {
-                    *v += r.gaussian(0.0, 0.05);
-                }
-            }
-            let q = q.clamped();
-            let hand_from_link = self.hand.link_pose(&q, LinkId(link as u8));
-            let pose = world_from_link * hand_from_link.inverse();
-            let (pose, q, e) = self.anneal(
-                model,
-                ws,
-                cloud,
-                pose,
-                q,
-                false,
-                self.cfg.stage1_steps,
-                &mut r,
-                &mut stats,
-            );
-            if let Some(slot) = ws.stage1.get_mut(filled) {
-                *slot = Candidate {
-                    world_from_hand: pose,
-                    config: q,
-                    score: e.total,
-                    contact: e.contact,
-                    config_ll: e.config,
-                    penetrations: 0,
-                    approach_hits: 0,
-                    table_hits: e.table,
-                    touching: 0,
-                    origin: i as u32,
-                };
-                filled += 1;
-            }
-        }
-        stats.stage1 = filled;
-        let cands = &mut ws.stage1[..filled];
-        sort_candidates(cands);
-        // Stage two: the best tenth (at least the output size), with collisions.
-        let n2 = (filled / 10).max(out.len()).min(filled);
-        stats.stage2 = n2;
         let need = self.touch_needed(model);
         let centroid = centroid(cloud);
-        for i in 0..n2 {
-            let c = ws.stage1[i];
-            let mut r = Prng::derive(seed, &[3, c.origin as u64]);
-            let (pose, q, e) = self.anneal(
-                model,
-                ws,
-                cloud,
-                c.world_from_hand,
-                c.config,
+        // The candidates' storage is lent to the chunks while the rest of the
+        // workspace is shared between them.
+        let slots = core::mem::take(&mut ws.stage1);
+        let (filled, n2) = {
+            let shared: &PlannerWorkspace<'_> = ws;
+            let filled = run_chunks(
+                fork,
+                &mut slots[..n1],
                 true,
-                self.cfg.stage2_steps,
-                &mut r,
+                &|c: &mut Chunk<'_>| {
+                    for j in 0..c.slots.len() {
+                        let i = c.first + j;
+                        if let Some(cand) =
+                            self.stage_one(model, shared, cloud, &seeds, seed, i, &mut c.stats)
+                            && let Some(slot) = c.slots.get_mut(c.filled)
+                        {
+                            *slot = cand;
+                            c.filled += 1;
+                        }
+                    }
+                },
                 &mut stats,
             );
-            let (q, e) = if self.cfg.settle_fingers && e.penetrations > self.cfg.max_penetrations {
-                // Fingers closed into Γ: close them only until they touch it,
-                // as the closure on the object would.
-                let settled = self.settle_fingers(model, ws, cloud, &pose, &q);
-                let se = self.energy(model, ws, cloud, &pose, &settled, true);
-                stats.evaluations += 1;
-                if se.penetrations < e.penetrations {
-                    stats.settled += 1;
-                    (settled, se)
-                } else {
-                    (q, e)
-                }
-            } else {
-                (q, e)
-            };
-            let (pose, q, e) = if self.cfg.seat_hand
-                && (e.penetrations > self.cfg.max_penetrations
-                    || self.touch_count(model, ws, cloud, &pose, &q) < need)
-            {
-                match self.seat_hand(model, ws, cloud, &pose, &q) {
-                    Some((sp, sq)) => {
-                        stats.seated += 1;
-                        stats.evaluations += 1;
-                        let se = self.energy(model, ws, cloud, &sp, &sq, true);
-                        (sp, sq, se)
+            sort_candidates(&mut slots[..filled]);
+            // Stage two: the best tenth (at least the output size), with
+            // collisions, each candidate in its slot.
+            let n2 = (filled / 10).max(out.len()).min(filled);
+            run_chunks(
+                fork,
+                &mut slots[..n2],
+                false,
+                &|c: &mut Chunk<'_>| {
+                    for slot in c.slots.iter_mut() {
+                        *slot = self.stage_two(
+                            model,
+                            shared,
+                            cloud,
+                            seed,
+                            slot,
+                            need,
+                            &centroid,
+                            &mut c.stats,
+                        );
                     }
-                    None => (pose, q, e),
-                }
-            } else {
-                (pose, q, e)
-            };
-            let (approach_hits, approach_table) = self.approach_hits(model, ws, cloud, &pose, &q);
-            let touching = self.touch_count(model, ws, cloud, &pose, &q);
-            ws.stage1[i] = Candidate {
-                world_from_hand: pose,
-                config: q,
-                score: e.total
-                    - self.cfg.approach_weight * approach_hits as f32
-                    - self.cfg.table_weight * approach_table as f32
-                    - self.com_penalty(model, &pose, &centroid),
-                contact: e.contact,
-                config_ll: e.config,
-                penetrations: e.penetrations,
-                approach_hits,
-                table_hits: e.table + approach_table,
-                touching,
-                origin: c.origin,
-            };
-        }
+                },
+                &mut stats,
+            );
+            (filled, n2)
+        };
+        ws.stage1 = slots;
+        stats.stage1 = filled;
+        stats.stage2 = n2;
         let mut kept = 0;
         for i in 0..n2 {
             let c = ws.stage1[i];
@@ -545,6 +534,136 @@ impl Planner {
         stats.candidates = n;
         stats.valid = n;
         Ok(stats)
+    }
+
+    /// Stage one of candidate `i`: a link pose drawn from one query density
+    /// and a configuration from the configuration model, the hand placed by
+    /// kinematics, annealed without the cloud-collision expert. `None` when
+    /// the draw yields nothing.
+    #[allow(clippy::too_many_arguments)]
+    fn stage_one<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        seeds: &[usize],
+        seed: u64,
+        i: usize,
+        stats: &mut PlanStats,
+    ) -> Option<Candidate> {
+        let mut r = Prng::derive(seed, &[2, i as u64]);
+        let &link = seeds.get(r.below(seeds.len() as u32) as usize)?;
+        let k = ws.query[link].sample(&mut r)?;
+        let world_from_link = Pose::from_parts(k.pos.into(), k.rot);
+        let u = 0.55 + 0.6 * r.next_f32();
+        let mut q = model.config.at(u / (1.0 + 0.15));
+        for f in q.q.iter_mut() {
+            for v in f.iter_mut().skip(1) {
+                *v += r.gaussian(0.0, 0.05);
+            }
+        }
+        let q = q.clamped();
+        let hand_from_link = self.hand.link_pose(&q, LinkId(link as u8));
+        let pose = world_from_link * hand_from_link.inverse();
+        let (pose, q, e) = self.anneal(
+            model,
+            ws,
+            cloud,
+            pose,
+            q,
+            false,
+            self.cfg.stage1_steps,
+            &mut r,
+            stats,
+        );
+        Some(Candidate {
+            world_from_hand: pose,
+            config: q,
+            score: e.total,
+            contact: e.contact,
+            config_ll: e.config,
+            penetrations: 0,
+            approach_hits: 0,
+            table_hits: e.table,
+            touching: 0,
+            origin: i as u32,
+        })
+    }
+
+    /// Stage two of a stage-one candidate: annealed with every expert, then
+    /// (as configured) settled or seated, and scored for the ranking.
+    #[allow(clippy::too_many_arguments)]
+    fn stage_two<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        seed: u64,
+        c: &Candidate,
+        need: u8,
+        centroid: &Vec3,
+        stats: &mut PlanStats,
+    ) -> Candidate {
+        let mut r = Prng::derive(seed, &[3, c.origin as u64]);
+        let (pose, q, e) = self.anneal(
+            model,
+            ws,
+            cloud,
+            c.world_from_hand,
+            c.config,
+            true,
+            self.cfg.stage2_steps,
+            &mut r,
+            stats,
+        );
+        let (q, e) = if self.cfg.settle_fingers && e.penetrations > self.cfg.max_penetrations {
+            // Fingers closed into Γ: close them only until they touch it,
+            // as the closure on the object would.
+            let settled = self.settle_fingers(model, ws, cloud, &pose, &q);
+            let se = self.energy(model, ws, cloud, &pose, &settled, true);
+            stats.evaluations += 1;
+            if se.penetrations < e.penetrations {
+                stats.settled += 1;
+                (settled, se)
+            } else {
+                (q, e)
+            }
+        } else {
+            (q, e)
+        };
+        let (pose, q, e) = if self.cfg.seat_hand
+            && (e.penetrations > self.cfg.max_penetrations
+                || self.touch_count(model, ws, cloud, &pose, &q) < need)
+        {
+            match self.seat_hand(model, ws, cloud, &pose, &q) {
+                Some((sp, sq)) => {
+                    stats.seated += 1;
+                    stats.evaluations += 1;
+                    let se = self.energy(model, ws, cloud, &sp, &sq, true);
+                    (sp, sq, se)
+                }
+                None => (pose, q, e),
+            }
+        } else {
+            (pose, q, e)
+        };
+        let (approach_hits, approach_table) = self.approach_hits(model, ws, cloud, &pose, &q);
+        let touching = self.touch_count(model, ws, cloud, &pose, &q);
+        Candidate {
+            world_from_hand: pose,
+            config: q,
+            score: e.total
+                - self.cfg.approach_weight * approach_hits as f32
+                - self.cfg.table_weight * approach_table as f32
+                - self.com_penalty(model, &pose, centroid),
+            contact: e.contact,
+            config_ll: e.config,
+            penetrations: e.penetrations,
+            approach_hits,
+            table_hits: e.table + approach_table,
+            touching,
+            origin: c.origin,
+        }
     }
 
     /// Indexes `cloud` and builds the query densities of the involved links

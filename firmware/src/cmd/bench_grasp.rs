@@ -1,12 +1,14 @@
-//! `gazegrasp bench grasp [--json] [--back-reach M] [--settle] [--seat] [--touch-fingers]`: planning
+//! `gazegrasp bench grasp [--json] [--threads N] [--back-reach M] [--settle] [--seat] [--touch-fingers]`: planning
 //! time for ≥ 300 ranked candidates on a 20 000-point cloud (an analytic box,
 //! curvatures estimated from 1.5 cm neighbourhoods), for each grasp type.
 //! Target: under 1 s (release build).
 
+use cpu_time::ProcessTime;
 use gazegrasp_core::grasp::{Candidate, GraspType, Plane, Planner, PlannerConfig, synthetic};
 use gazegrasp_core::math::Vec3;
 use gazegrasp_core::rng::Prng;
 use gazegrasp_sim::grasp_plan::{PlannerBuffers, builtin_model};
+use gazegrasp_sim::threads::Threads;
 use std::time::Instant;
 
 /// One measurement.
@@ -24,9 +26,13 @@ pub struct GraspBench {
     pub evaluations: usize,
     /// Median planning time over the runs (wall clock), ms.
     pub plan_ms: f64,
-    /// Median CPU time of the planning thread over the runs, ms (what a loaded
-    /// shared machine disturbs least; equals the wall time on an idle one).
+    /// Median CPU time of the process over the runs, ms (every planning
+    /// thread's; what a loaded shared machine disturbs least, and the wall
+    /// time times the threads kept busy on an idle one).
     pub cpu_ms: f64,
+    /// Threads the plan ran on (`--threads`; the plans are the same whatever
+    /// the number).
+    pub threads: usize,
     /// Candidates ranked valid (no penetration, table or touch failure), in
     /// the last run.
     pub valid: usize,
@@ -39,15 +45,6 @@ pub struct GraspBench {
     pub runs: usize,
     /// The planner's statistics of the last run.
     pub stats: gazegrasp_core::grasp::PlanStats,
-}
-
-/// CPU time of the calling thread so far, ms (`/proc/thread-self/schedstat`,
-/// nanoseconds on the CPU); 0 where unavailable.
-pub fn thread_cpu_ms() -> f64 {
-    std::fs::read_to_string("/proc/thread-self/schedstat")
-        .ok()
-        .and_then(|s| s.split_whitespace().next()?.parse::<f64>().ok())
-        .map_or(0.0, |ns| ns * 1e-6)
 }
 
 /// The benchmark cloud: a 100 × 60 × 150 mm box on the table, ≈ 20 000 points.
@@ -70,6 +67,8 @@ pub struct Options {
     pub seat: bool,
     /// `PlannerConfig::touch_fingers`.
     pub touch_fingers: bool,
+    /// Threads for the plan's stages (0 or 1: the calling thread only).
+    pub threads: usize,
 }
 
 /// Measures each grasp type `runs` times, with the default planner but for
@@ -87,6 +86,7 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
         touch_fingers: opt.touch_fingers,
         ..PlannerConfig::default()
     });
+    let threads = Threads::new(opt.threads);
     let mut out = Vec::new();
     for t in GraspType::ALL {
         let m = builtin_model(t).map_err(anyhow::Error::msg)?;
@@ -98,11 +98,18 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
         for r in 0..runs.max(1) {
             let mut ws = bufs.workspace();
             let mut cands = vec![Candidate::ZERO; 300];
-            let c0 = thread_cpu_ms();
+            let c0 = ProcessTime::now();
             let t0 = Instant::now();
-            let s = planner.plan(&m, &cloud, &mut ws, &mut cands, &mut Prng::new(r as u64))?;
+            let s = planner.plan_forked(
+                &m,
+                &cloud,
+                &mut ws,
+                &mut cands,
+                &mut Prng::new(r as u64),
+                &threads,
+            )?;
             times.push(t0.elapsed().as_secs_f64() * 1e3);
-            cpu.push(thread_cpu_ms() - c0);
+            cpu.push(c0.elapsed().as_secs_f64() * 1e3);
             valid_per_run.push(s.valid);
             last = Some(s);
         }
@@ -117,6 +124,7 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
             evaluations: s.evaluations,
             plan_ms: times[times.len() / 2],
             cpu_ms: cpu[cpu.len() / 2],
+            threads: threads.count(),
             valid: s.valid,
             valid_per_run,
             stats: s,
@@ -141,7 +149,7 @@ pub fn run(runs: usize, json: bool, opt: Options) -> anyhow::Result<()> {
             println!("{}", serde_json::to_string(r)?);
         } else {
             println!(
-                "grasp planning ({}): {} points, {} ranked candidates ({} valid; valid per seed {:?}; {} in stage one, {} evaluations): median {:.1} ms wall, {:.1} ms CPU, min {:.1} ms wall over {} runs (target < 1000 ms)",
+                "grasp planning ({}): {} points, {} ranked candidates ({} valid; valid per seed {:?}; {} in stage one, {} evaluations): median {:.1} ms wall, {:.1} ms CPU on {} thread(s), min {:.1} ms wall over {} runs (target < 1000 ms)",
                 r.grasp_type,
                 r.cloud_points,
                 r.candidates,
@@ -151,6 +159,7 @@ pub fn run(runs: usize, json: bool, opt: Options) -> anyhow::Result<()> {
                 r.evaluations,
                 r.plan_ms,
                 r.cpu_ms,
+                r.threads,
                 r.min_ms,
                 r.runs
             );

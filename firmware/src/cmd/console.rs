@@ -41,6 +41,9 @@ pub struct ConsoleArgs {
     /// Planner options, as `run --planner`.
     #[arg(long)]
     pub planner: Option<String>,
+    /// Threads for the grasp planner, as `run --threads`.
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Serve a serial port (e.g. /dev/ttyUSB0) instead of stdin/stdout.
     #[arg(long)]
     pub serial: Option<String>,
@@ -62,6 +65,7 @@ pub fn run(args: &ConsoleArgs) -> anyhow::Result<()> {
         noise: args.noise.clone(),
         no_jitter: args.no_jitter,
         planner: args.planner.clone(),
+        threads: args.threads,
         json: false,
     };
     let setup = setup_from(&run_args)?;

@@ -323,10 +323,11 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         base.apply_planner_options(p)?;
     }
     let models = learn_models(&GraspType::ALL)?;
-    let jobs = a
-        .jobs
-        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, |n| n.get()))
-        .max(1);
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let jobs = a.jobs.unwrap_or(cores).max(1);
+    // Cores the trials leave idle go to each trial's planner (the results
+    // are the same whatever the split).
+    base.threads = (cores / jobs).max(1);
 
     let total = thresholds.len() * scenes.len() * a.trials as usize * strategies.len();
     eprintln!(

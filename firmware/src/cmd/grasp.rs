@@ -6,6 +6,7 @@
 use anyhow::{Context, anyhow};
 use gazegrasp_core::grasp::GraspType;
 use gazegrasp_sim::grasp_plan::{judge_plan, object_cloud, plan, scene_planner};
+use gazegrasp_sim::threads::Threads;
 use std::time::Instant;
 
 /// Arguments of `gazegrasp grasp`.
@@ -26,6 +27,9 @@ pub struct GraspArgs {
     /// Ranked candidates kept per grasp type.
     #[arg(long, default_value_t = 300)]
     pub candidates: usize,
+    /// Threads for the planner (default: every core; the plan is the same).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
@@ -64,8 +68,16 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
     let cloud_ms = t0.elapsed().as_secs_f64() * 1e3;
     let planner = scene_planner(&scene);
     let t1 = Instant::now();
-    let run = plan(&planner, &cloud, &types, args.candidates.max(1), args.seed)
-        .map_err(anyhow::Error::msg)?;
+    let threads = args.threads.map_or_else(Threads::available, Threads::new);
+    let run = plan(
+        &planner,
+        &cloud,
+        &types,
+        args.candidates.max(1),
+        args.seed,
+        &threads,
+    )
+    .map_err(anyhow::Error::msg)?;
     let plan_ms = t1.elapsed().as_secs_f64() * 1e3;
     let judgement = run.chosen.as_ref().and_then(|(_, p)| judge_plan(&scene, p));
     let (verdict, reason) = match (&run.chosen, &judgement) {

@@ -6,6 +6,7 @@ use gazegrasp_core::controller::{Config, Event, Strategy, TraceEvent, ViewBudget
 use gazegrasp_core::grasp::GraspType;
 use gazegrasp_firmware::trial::{TrialReport, TrialSetup, learn_models, run_trial};
 use gazegrasp_sim::capture::load_scene;
+use gazegrasp_sim::threads::Threads;
 
 /// Arguments of `gazegrasp run`.
 #[derive(Args, Debug, Clone)]
@@ -42,6 +43,10 @@ pub struct RunArgs {
     /// touch_fingers=on|off, stage1_steps=N, stage2_steps=N, query_samples=N.
     #[arg(long)]
     pub planner: Option<String>,
+    /// Threads for the grasp planner (default: every core). The trial is the
+    /// same whatever the number; only its wall time changes.
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Print the trace as JSON lines and a final summary object.
     #[arg(long)]
     pub json: bool,
@@ -60,6 +65,7 @@ impl Default for RunArgs {
             noise: "on".into(),
             no_jitter: false,
             planner: None,
+            threads: None,
             json: false,
         }
     }
@@ -142,6 +148,10 @@ pub fn setup_from(args: &RunArgs) -> anyhow::Result<TrialSetup> {
     if let Some(p) = &args.planner {
         setup.apply_planner_options(p)?;
     }
+    setup.threads = args
+        .threads
+        .unwrap_or_else(|| Threads::available().count())
+        .max(1);
     Ok(setup)
 }
 
