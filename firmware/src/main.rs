@@ -75,6 +75,9 @@ enum BenchWhat {
         /// Threads for the plan's stages (default: every core; the plans are the same).
         #[arg(long)]
         threads: Option<usize>,
+        /// Stage two goes on until the output fills with valid candidates or N have been through it (the planner's `stage2_fill`; 0 = the best tenth only).
+        #[arg(long, default_value_t = 0)]
+        fill: usize,
     },
     /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
     Map(cmd::bench::BenchMapArgs),
@@ -123,6 +126,7 @@ fn main() -> std::process::ExitCode {
                     seat,
                     touch_fingers,
                     threads,
+                    fill,
                 } => cmd::bench_grasp::run(
                     runs,
                     json,
@@ -134,6 +138,7 @@ fn main() -> std::process::ExitCode {
                         threads: threads.unwrap_or_else(|| {
                             gazegrasp_sim::threads::Threads::available().count()
                         }),
+                        stage2_fill: fill,
                     },
                 ),
             },

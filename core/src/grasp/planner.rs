@@ -23,7 +23,7 @@
 // Parallel per-link arrays are indexed together; index loops read clearer.
 #![allow(clippy::needless_range_loop)]
 
-use super::fork::{Chunk, Fork, Sequential, run_chunks};
+use super::fork::{Chunk, FORK_CHUNKS, Fork, Sequential, run_chunks};
 use super::grid::SortedGrid;
 use super::model::GraspModel;
 use super::occupancy::Occupancy;
@@ -102,6 +102,11 @@ pub struct PlannerConfig {
     pub stage1_steps: usize,
     /// Annealing steps per candidate in stage two.
     pub stage2_steps: usize,
+    /// Stage two goes on down stage one's ranking, in rounds, until the
+    /// output can be filled with valid candidates or this many candidates
+    /// have been through stage two; 0 (the default) stops after the first
+    /// round, the best tenth (at least the output size), as Kopicki's does.
+    pub stage2_fill: usize,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,
     /// Cloud points closer than this to a box face do not count as inside, m.
@@ -170,6 +175,7 @@ impl Default for PlannerConfig {
             stage1_candidates: 0,
             stage1_steps: 24,
             stage2_steps: 24,
+            stage2_fill: 0,
             sigma_config: 0.12,
             collision_margin: 0.002,
             collision_weight: 0.5,
@@ -478,28 +484,49 @@ impl Planner {
             );
             sort_candidates(&mut slots[..filled]);
             // Stage two: the best tenth (at least the output size), with
-            // collisions, each candidate in its slot.
-            let n2 = (filled / 10).max(out.len()).min(filled);
-            run_chunks(
-                fork,
-                &mut slots[..n2],
-                false,
-                &|c: &mut Chunk<'_>| {
-                    for slot in c.slots.iter_mut() {
-                        *slot = self.stage_two(
-                            model,
-                            shared,
-                            cloud,
-                            seed,
-                            slot,
-                            need,
-                            &centroid,
-                            &mut c.stats,
-                        );
-                    }
-                },
-                &mut stats,
-            );
+            // collisions, each candidate in its slot; then, with
+            // `stage2_fill`, further rounds down the ranking while the valid
+            // ones cannot fill the output.
+            let first = (filled / 10).max(out.len()).min(filled);
+            let cap = self.cfg.stage2_fill.max(first).min(filled);
+            let mut n2 = 0;
+            let mut valid = 0;
+            let mut next = first;
+            while next > n2 {
+                run_chunks(
+                    fork,
+                    &mut slots[n2..next],
+                    false,
+                    &|c: &mut Chunk<'_>| {
+                        for slot in c.slots.iter_mut() {
+                            *slot = self.stage_two(
+                                model,
+                                shared,
+                                cloud,
+                                seed,
+                                slot,
+                                need,
+                                &centroid,
+                                &mut c.stats,
+                            );
+                        }
+                    },
+                    &mut stats,
+                );
+                valid += slots[n2..next]
+                    .iter()
+                    .filter(|c| self.is_valid(c, need))
+                    .count();
+                n2 = next;
+                if valid >= out.len() {
+                    break;
+                }
+                // As many more as the valid share so far says are missing,
+                // and a few more (at least a chunk's worth per chunk).
+                let missing = out.len() - valid;
+                let more = (missing * n2).div_ceil(valid.max(1)) + FORK_CHUNKS;
+                next = n2.saturating_add(more).min(cap);
+            }
             (filled, n2)
         };
         ws.stage1 = slots;
@@ -508,12 +535,7 @@ impl Planner {
         let mut kept = 0;
         for i in 0..n2 {
             let c = ws.stage1[i];
-            let valid = c.penetrations <= self.cfg.max_penetrations
-                && c.table_hits == 0
-                && c.touching >= need
-                && c.score.is_finite()
-                && crate::math::pose_is_finite(&c.world_from_hand);
-            if valid {
+            if self.is_valid(&c, need) {
                 ws.stage1[kept] = c;
                 kept += 1;
             } else {
@@ -534,6 +556,16 @@ impl Planner {
         stats.candidates = n;
         stats.valid = n;
         Ok(stats)
+    }
+
+    /// Whether a stage-two candidate is kept: no more penetrations than
+    /// allowed, nothing under the table, touching Γ as `need` says, finite.
+    fn is_valid(&self, c: &Candidate, need: u8) -> bool {
+        c.penetrations <= self.cfg.max_penetrations
+            && c.table_hits == 0
+            && c.touching >= need
+            && c.score.is_finite()
+            && crate::math::pose_is_finite(&c.world_from_hand)
     }
 
     /// Stage one of candidate `i`: a link pose drawn from one query density

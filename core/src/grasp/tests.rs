@@ -694,3 +694,63 @@ fn touching_per_finger_needs_every_involved_finger_on_the_cloud() {
     assert_eq!(c, involved_fingers - 1);
     assert!(links.touch_count(&m, &ws, &cloud, &demo, &off) < on_links);
 }
+
+#[test]
+fn stage_two_fill_goes_down_the_ranking_until_the_output_is_valid_or_the_cap() {
+    let (m, _, _) = learn(PINCH);
+    // The bar of the centre-of-mass test: fewer valid candidates than the
+    // output holds after the first round.
+    let mut cloud = Vec::new();
+    synthetic::box_surface(
+        Vec3::new(0.01, 0.02, 0.04),
+        Vec3::new(0.015, 0.12, 0.04),
+        0.004,
+        false,
+        |p| cloud.push(p),
+    );
+    let run = |stage2_fill: usize| {
+        let mut b = Buffers::new(cloud.len(), 2048, 600);
+        let mut ws = b.ws();
+        let mut out = vec![Candidate::ZERO; 60];
+        let planner = Planner::new(PlannerConfig {
+            table: Some(Plane {
+                normal: Vec3::z(),
+                offset: 0.0,
+            }),
+            query_samples: 2048,
+            stage2_fill,
+            ..PlannerConfig::default()
+        });
+        let s = planner
+            .plan(&m, &cloud, &mut ws, &mut out, &mut Prng::new(5))
+            .unwrap();
+        out.truncate(s.candidates);
+        (out, s)
+    };
+    let (first, s0) = run(0);
+    assert_eq!(s0.stage1, 600);
+    // The best tenth, at least the output's 60.
+    assert_eq!(s0.stage2, 60);
+    assert!(s0.valid < 60, "{}", s0.valid);
+    // A cap below the first round changes nothing.
+    let (same, s_same) = run(30);
+    assert_eq!(same, first);
+    assert_eq!(s_same, s0);
+    // Capped at 150: more rounds, stopping at the cap unless the output filled.
+    let (more, s1) = run(150);
+    assert!(s1.stage2 > 60 && s1.stage2 <= 150, "{}", s1.stage2);
+    assert!(s1.valid == 60 || s1.stage2 == 150, "{s1:?}");
+    assert!(s1.valid > s0.valid, "{} vs {}", s1.valid, s0.valid);
+    // Later rounds only add candidates: every first-round survivor is kept,
+    // unchanged, unless the output filled with better ones.
+    if s1.valid < 60 {
+        for c in &first {
+            assert!(more.contains(c), "{} lost", c.origin);
+        }
+    }
+    assert!(more.windows(2).all(|w| w[0].score >= w[1].score));
+    // Uncapped (all 600): the output fills or stage one runs out.
+    let (_, s2) = run(usize::MAX);
+    assert!(s2.valid == 60 || s2.stage2 == 600, "{s2:?}");
+    assert!(s2.valid >= s1.valid);
+}

@@ -1,4 +1,4 @@
-//! `gazegrasp bench grasp [--json] [--threads N] [--back-reach M] [--settle] [--seat] [--touch-fingers]`: planning
+//! `gazegrasp bench grasp [--json] [--threads N] [--back-reach M] [--settle] [--seat] [--touch-fingers] [--fill N]`: planning
 //! time for ≥ 300 ranked candidates on a 20 000-point cloud (an analytic box,
 //! curvatures estimated from 1.5 cm neighbourhoods), for each grasp type.
 //! Target: under 1 s (release build).
@@ -69,6 +69,8 @@ pub struct Options {
     pub touch_fingers: bool,
     /// Threads for the plan's stages (0 or 1: the calling thread only).
     pub threads: usize,
+    /// `PlannerConfig::stage2_fill` (0: the best tenth only).
+    pub stage2_fill: usize,
 }
 
 /// Measures each grasp type `runs` times, with the default planner but for
@@ -84,6 +86,7 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
         settle_fingers: opt.settle,
         seat_hand: opt.seat,
         touch_fingers: opt.touch_fingers,
+        stage2_fill: opt.stage2_fill,
         ..PlannerConfig::default()
     });
     let threads = Threads::new(opt.threads);

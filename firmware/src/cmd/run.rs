@@ -40,7 +40,8 @@ pub struct RunArgs {
     pub no_jitter: bool,
     /// Planner options, comma-separated key=value: com_sigma=M,
     /// back_reach=M, seat_hand=on|off, settle_fingers=on|off,
-    /// touch_fingers=on|off, stage1_steps=N, stage2_steps=N, query_samples=N.
+    /// touch_fingers=on|off, stage1_steps=N, stage2_steps=N, stage2_fill=N,
+    /// query_samples=N.
     #[arg(long)]
     pub planner: Option<String>,
     /// Threads for the grasp planner (default: every core). The trial is the
