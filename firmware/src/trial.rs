@@ -274,8 +274,8 @@ impl TrialSetup {
     /// `eval`'s `--planner`): `com_sigma=M`, `back_reach=M` (metres, finite,
     /// ≥ 0), `seat_hand=on|off`, `settle_fingers=on|off`,
     /// `touch_fingers=on|off`, `stage1_steps=N`,
-    /// `stage2_steps=N` (0 … 10 000), `stage2_fill=N` (0 … 10⁶) and
-    /// `query_samples=N` (1 …
+    /// `stage2_steps=N` (0 … 10 000), `stage2_fill=N` (0 … 10⁶),
+    /// `hold_mass=KG` (0 … 100) and `query_samples=N` (1 …
     /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them). Nothing is
     /// changed when any item is refused.
     pub fn apply_planner_options(&mut self, list: &str) -> anyhow::Result<()> {
@@ -320,6 +320,15 @@ impl TrialSetup {
                 "stage1_steps" => planner.stage1_steps = count(10_000)?,
                 "stage2_steps" => planner.stage2_steps = count(10_000)?,
                 "stage2_fill" => planner.stage2_fill = count(1_000_000)?,
+                "hold_mass" => {
+                    let v: f32 = value
+                        .parse()
+                        .map_err(|_| anyhow!("hold_mass wants a mass in kg, got {value:?}"))?;
+                    if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
+                        anyhow::bail!("hold_mass wants a mass 0 … 100 kg, got {value:?}");
+                    }
+                    planner.hold_mass = v;
+                }
                 "query_samples" => {
                     let n = count(MAX_QUERY_SAMPLES)?;
                     if n == 0 {
@@ -329,7 +338,7 @@ impl TrialSetup {
                     caps.query_per_link = caps.query_per_link.max(n);
                 }
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, query_samples)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, query_samples)"
                 ),
             }
         }

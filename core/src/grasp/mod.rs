@@ -12,6 +12,7 @@
 //! - [`contacts`]: the chosen grasp's contacts C, τ and F_τ
 //!   ([`Planner::describe`]).
 //! - [`fork`]: the plan's stages in chunks, for a host's threads ([`Fork`]).
+//! - [`hold`]: whether a candidate's contacts on Γ could hold the object up.
 //! - [`grid`]: the fixed-capacity spatial grid the planner queries.
 //! - [`fastexp`]: the fast `exp` of the kernel sums.
 //! - [`occupancy`]: a bitmap of Γ, for where the back of a surface was seen.
@@ -33,6 +34,7 @@ pub mod demo;
 pub mod fastexp;
 pub mod fork;
 pub mod grid;
+pub mod hold;
 pub mod model;
 pub mod occupancy;
 pub mod planner;
@@ -46,7 +48,7 @@ pub use model::{
     ConfigModel, ContactKernel, ContactModel, GraspModel, LearnConfig, LearnError, point_frame,
 };
 pub use planner::{
-    Candidate, GraspError, OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig,
+    Candidate, GraspError, HOLD_PENALTY, OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig,
     PlannerWorkspace,
 };
 pub use query::{QueryConfig, QueryDensity, QueryKernel};

@@ -56,6 +56,11 @@ const SEAT_OVERCLOSE: f32 = 2.0;
 const SEAT_MARCH: usize = 8;
 const SEAT_BISECTIONS: usize = 5;
 
+/// What a candidate's score loses when its contacts are not predicted to
+/// hold the object ([`PlannerConfig::hold_mass`]): more than the scores of
+/// one plan spread, so the test decides the ranking first.
+pub const HOLD_PENALTY: f32 = 1000.0;
+
 /// Errors of planning (running out of storage; no grasp is not an error).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GraspError {
@@ -107,6 +112,11 @@ pub struct PlannerConfig {
     /// have been through stage two; 0 (the default) stops after the first
     /// round, the best tenth (at least the output size), as Kopicki's does.
     pub stage2_fill: usize,
+    /// Rank the output's candidates whose contacts on Γ are predicted to
+    /// hold this mass (kg; weight through Γ's centroid, μ = 0.5, ≤ 10 N a
+    /// link: [`super::hold`]) before those that are not (their scores lose
+    /// [`HOLD_PENALTY`]); 0, the default, skips the test.
+    pub hold_mass: f32,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,
     /// Cloud points closer than this to a box face do not count as inside, m.
@@ -176,6 +186,7 @@ impl Default for PlannerConfig {
             stage1_steps: 24,
             stage2_steps: 24,
             stage2_fill: 0,
+            hold_mass: 0.0,
             sigma_config: 0.12,
             collision_margin: 0.002,
             collision_weight: 0.5,
@@ -307,6 +318,12 @@ impl<'a> PlannerWorkspace<'a> {
         }
     }
 
+    /// The cloud's grid from the last [`Planner::prepare`] (indices into the
+    /// cloud).
+    pub(super) fn cloud_grid(&self) -> &SortedGrid<'a> {
+        &self.cloud
+    }
+
     /// The query density of `link` from the last plan.
     pub fn query(&self, link: LinkId) -> Option<&QueryDensity<'a>> {
         self.query.get(link.index())
@@ -344,6 +361,9 @@ pub struct PlanStats {
     /// Link query densities evaluated (of `evaluations` × involved links at
     /// most; early rejection saves the rest).
     pub link_evaluations: usize,
+    /// Output candidates predicted to hold the object
+    /// ([`PlannerConfig::hold_mass`]; 0 when the test is off).
+    pub holding: usize,
 }
 
 /// The grasp planner: the hand model and the parameters.
@@ -373,6 +393,7 @@ impl PlanStats {
             evaluations,
             accepted,
             link_evaluations,
+            holding,
         } = *o;
         let add = |a: &mut usize, b: usize| *a = a.saturating_add(b);
         add(&mut self.candidates, candidates);
@@ -388,6 +409,7 @@ impl PlanStats {
         add(&mut self.evaluations, evaluations);
         add(&mut self.accepted, accepted);
         add(&mut self.link_evaluations, link_evaluations);
+        add(&mut self.holding, holding);
     }
 }
 
@@ -549,10 +571,36 @@ impl Planner {
                 }
             }
         }
-        let ranked = &mut ws.stage1[..kept];
-        sort_candidates(ranked);
+        sort_candidates(&mut ws.stage1[..kept]);
         let n = kept.min(out.len());
-        out[..n].copy_from_slice(&ranked[..n]);
+        let up = self.cfg.table.map_or(Vec3::z(), |t| t.normal);
+        if self.cfg.hold_mass > 0.0
+            && let Some(target) = super::hold::HoldTarget::of_cloud(cloud, up, self.cfg.hold_mass)
+        {
+            // The hold test on the output's candidates, in chunks.
+            let slots = core::mem::take(&mut ws.stage1);
+            {
+                let shared: &PlannerWorkspace<'_> = ws;
+                run_chunks(
+                    fork,
+                    &mut slots[..n],
+                    false,
+                    &|c: &mut Chunk<'_>| {
+                        for slot in c.slots.iter_mut() {
+                            if self.holds(model, shared, cloud, slot, &target) {
+                                c.stats.holding += 1;
+                            } else {
+                                slot.score -= HOLD_PENALTY;
+                            }
+                        }
+                    },
+                    &mut stats,
+                );
+            }
+            ws.stage1 = slots;
+            sort_candidates(&mut ws.stage1[..n]);
+        }
+        out[..n].copy_from_slice(&ws.stage1[..n]);
         stats.candidates = n;
         stats.valid = n;
         Ok(stats)

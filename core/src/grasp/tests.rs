@@ -754,3 +754,65 @@ fn stage_two_fill_goes_down_the_ranking_until_the_output_is_valid_or_the_cap() {
     assert!(s2.valid == 60 || s2.stage2 == 600, "{s2:?}");
     assert!(s2.valid >= s1.valid);
 }
+
+#[test]
+fn the_hold_test_reranks_without_changing_the_candidates() {
+    let (m, _, _) = learn(PINCH);
+    let mut cloud = Vec::new();
+    synthetic::box_surface(
+        Vec3::new(0.01, 0.02, 0.04),
+        Vec3::new(0.015, 0.12, 0.04),
+        0.004,
+        false,
+        |p| cloud.push(p),
+    );
+    let run = |hold_mass: f32| {
+        let mut b = Buffers::new(cloud.len(), 2048, 600);
+        let mut ws = b.ws();
+        let mut out = vec![Candidate::ZERO; 60];
+        let planner = Planner::new(PlannerConfig {
+            table: Some(Plane {
+                normal: Vec3::z(),
+                offset: 0.0,
+            }),
+            query_samples: 2048,
+            hold_mass,
+            ..PlannerConfig::default()
+        });
+        let s = planner
+            .plan(&m, &cloud, &mut ws, &mut out, &mut Prng::new(5))
+            .unwrap();
+        out.truncate(s.candidates);
+        // The test once more, candidate by candidate, on the same workspace.
+        let target = hold::HoldTarget::of_cloud(&cloud, Vec3::z(), hold_mass.max(0.1)).unwrap();
+        let holds: Vec<bool> = out
+            .iter()
+            .map(|c| planner.holds(&m, &ws, &cloud, c, &target))
+            .collect();
+        (out, s, holds)
+    };
+    let (plain, s0, _) = run(0.0);
+    let (tested, s1, holds) = run(0.1);
+    assert_eq!(s0.holding, 0);
+    assert_eq!(plain.len(), tested.len());
+    assert_eq!(s1.holding, holds.iter().filter(|&&h| h).count());
+    // Some hold and some do not: the test separates them.
+    assert!(
+        s1.holding > 0 && s1.holding < tested.len(),
+        "{}",
+        s1.holding
+    );
+    // The holding ones come first; each score is the plain one, less the
+    // penalty exactly when it does not hold.
+    assert!(holds.windows(2).all(|w| w[0] >= w[1]));
+    for (c, &h) in tested.iter().zip(&holds) {
+        let p = plain.iter().find(|p| p.origin == c.origin).unwrap();
+        assert_eq!(p.world_from_hand, c.world_from_hand);
+        let want = if h { p.score } else { p.score - HOLD_PENALTY };
+        assert_eq!(c.score, want);
+    }
+    assert!(tested.windows(2).all(|w| w[0].score >= w[1].score));
+    // A heavier object: no more candidates hold than for a lighter one.
+    let (_, s2, _) = run(2.0);
+    assert!(s2.holding <= s1.holding);
+}

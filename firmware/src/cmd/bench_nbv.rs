@@ -35,6 +35,10 @@ pub struct BenchNbvArgs {
     /// Also time one complete trial (nbv, default configuration).
     #[arg(long, default_value_t = true, action = clap::ArgAction::Set)]
     pub trial: bool,
+    /// Threads for the trial's grasp planner (default: every core; the
+    /// trial is the same whatever the number).
+    #[arg(long)]
+    pub threads: Option<usize>,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
@@ -147,9 +151,15 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
         });
         pcoll = Some((t, p));
     }
+    let threads = a
+        .threads
+        .unwrap_or_else(|| gazegrasp_sim::threads::Threads::available().count())
+        .max(1);
     let trial_ms = if a.trial {
-        let c = cpu_time::ThreadTime::now();
-        let r = run_trial(&TrialSetup::new(scene, seed), &models, |_| {})?;
+        let mut setup = TrialSetup::new(scene, seed);
+        setup.threads = threads;
+        let c = cpu_time::ProcessTime::now();
+        let r = run_trial(&setup, &models, |_| {})?;
         let cpu = c.elapsed().as_secs_f64() * 1e3;
         Some((
             r.trial_ms,
@@ -176,6 +186,7 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
             "trial_ms": trial_ms.map(|t| t.0),
             "trial_views": trial_ms.map(|t| t.1),
             "trial_cpu_ms": trial_ms.map(|t| t.2),
+            "trial_threads": threads,
             "octomap_decision_ms": 58_000.0,
         });
         println!("{j}");
@@ -202,7 +213,7 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
         }
         if let Some((t, n, c)) = trial_ms {
             println!(
-                "complete trial (nbv, simulator included): {t:.0} ms wall, {c:.0} ms CPU, {n} views"
+                "complete trial (nbv, simulator included): {t:.0} ms wall, {c:.0} ms CPU on {threads} thread(s), {n} views"
             );
         }
     }
