@@ -49,12 +49,19 @@ fn render(r: &TrialReport) -> String {
 }
 
 fn check(scene: &str, seed: u64) {
+    check_on(scene, seed, 1);
+}
+
+/// The trial with its planner on `threads` threads (the files are blessed
+/// from one thread only).
+fn check_on(scene: &str, seed: u64, threads: usize) {
     let models = learn_models(&GraspType::ALL).unwrap();
-    let setup = TrialSetup::new(builtin_scene(scene).unwrap(), seed);
+    let mut setup = TrialSetup::new(builtin_scene(scene).unwrap(), seed);
+    setup.threads = threads;
     let report = run_trial(&setup, &models, |_| {}).unwrap();
     let got = render(&report);
     let path = golden_path(scene, seed);
-    if std::env::var_os("GAZEGRASP_BLESS").is_some() {
+    if threads == 1 && std::env::var_os("GAZEGRASP_BLESS").is_some() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(&path, &got).unwrap();
     }
@@ -102,4 +109,10 @@ fn golden_trace_1() {
 #[test]
 fn golden_trace_2() {
     check(CASES[2].0, CASES[2].1);
+}
+
+/// The same trace, bit for bit, with the planner's stages on three threads.
+#[test]
+fn golden_trace_0_on_three_threads() {
+    check_on(CASES[0].0, CASES[0].1, 3);
 }
