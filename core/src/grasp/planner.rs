@@ -436,9 +436,12 @@ impl Planner {
     ///
     /// Stage one runs `cfg.stage1_candidates` candidates (default ten times
     /// `out.len()`, bounded by the workspace), stage two the best tenth of them
-    /// (at least `out.len()`, if there are that many). Zero candidates is a
-    /// normal outcome (empty cloud, nothing graspable). Errors only when the
-    /// cloud does not fit the workspace.
+    /// (at least `out.len()`, if there are that many; with
+    /// `cfg.stage2_fill`, more rounds down the ranking until the valid ones
+    /// fill the output). With `cfg.hold_mass` the output is reranked by the
+    /// hold test ([`super::hold`]). Zero candidates is a normal outcome
+    /// (empty cloud, nothing graspable). Errors only when the cloud does not
+    /// fit the workspace.
     pub fn plan<const K: usize, const C: usize>(
         &self,
         model: &GraspModel<K, C>,
@@ -1110,7 +1113,7 @@ impl Planner {
     /// distance (bisection, within `cfg.backoff`) at which it penetrates no
     /// more than `cfg.max_penetrations` points and stays above the table —
     /// then each finger closes along its closure line (open → `q`; for the
-    /// involved fingers continued up to [`SEAT_OVERCLOSE`] times as far)
+    /// involved fingers continued up to `SEAT_OVERCLOSE` (2) times as far)
     /// until it touches Γ or the table, or to `q` when it touches nothing.
     /// `None` when even the fully backed-off open hand is not clear. Needs
     /// the workspace of a [`Planner::prepare`] on `cloud`.
