@@ -3,7 +3,10 @@
 //! the planner's own estimate instead of the true geometry. Ours, not
 //! Kopicki's: his planner ranks by contact likelihood alone.
 //!
-//! Each involved link whose pad is within the touch distance of Γ contributes
+//! The fingers are first closed on Γ from the pre-grasp
+//! ([`Planner::close_fingers`]), as the closure on the object would close
+//! them. Each involved link whose pad is then within the touch distance of Γ
+//! contributes
 //! up to [`CONTACTS_PER_LINK`] point contacts — the cloud point nearest its pad
 //! and the one farthest from that, so that a pad lying on a surface resists
 //! torsion as a patch does — at the cloud points, pushing along the surface
@@ -118,7 +121,12 @@ impl Planner {
         cand: &Candidate,
         target: &HoldTarget,
     ) -> bool {
-        let pads = self.hand.pads(&cand.world_from_hand, &cand.config);
+        // Where the closure would put the fingers: closed on Γ from the
+        // pre-grasp, not where the plan left them.
+        let open = super::planner::pre_grasp_for(&model.pre_grasp, &cand.config);
+        let closed =
+            self.close_fingers(model, ws, cloud, &cand.world_from_hand, &open, &cand.config);
+        let pads = self.hand.pads(&cand.world_from_hand, &closed);
         let r = self.cfg.touch_distance;
         let mut contacts: heapless::Vec<PointContact, MAX_CONTACTS> = heapless::Vec::new();
         let mut slots = 0u8;

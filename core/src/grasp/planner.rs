@@ -49,7 +49,7 @@ const SETTLE_BISECTIONS: usize = 8;
 
 /// How far past the planned configuration [`Planner::seat_hand`] closes a
 /// finger that has not yet touched Γ, as a multiple of its closure line.
-const SEAT_OVERCLOSE: f32 = 2.0;
+pub const SEAT_OVERCLOSE: f32 = 2.0;
 
 /// Steps of [`Planner::seat_hand`]'s march along a finger's closure line to
 /// its first contact, and bisections of the step that finds it.
@@ -1113,7 +1113,7 @@ impl Planner {
     /// distance (bisection, within `cfg.backoff`) at which it penetrates no
     /// more than `cfg.max_penetrations` points and stays above the table —
     /// then each finger closes along its closure line (open → `q`; for the
-    /// involved fingers continued up to `SEAT_OVERCLOSE` (2) times as far)
+    /// involved fingers continued up to [`SEAT_OVERCLOSE`] times as far)
     /// until it touches Γ or the table, or to `q` when it touches nothing.
     /// `None` when even the fully backed-off open hand is not clear. Needs
     /// the workspace of a [`Planner::prepare`] on `cloud`.
@@ -1153,13 +1153,33 @@ impl Planner {
             bisect(reach, 0.0, SETTLE_BISECTIONS, clear).0
         };
         let seated = at(back);
-        let mut out = open;
+        Some((
+            seated,
+            self.close_fingers(model, ws, cloud, &seated, &open, q),
+        ))
+    }
+
+    /// The fingers of a hand at `pose` closed from `open` along the lines
+    /// through `q` until they touch Γ or the table, as the closure on the
+    /// object would close them: each finger marched along its line (the
+    /// involved ones on to [`SEAT_OVERCLOSE`]-times its length), its first
+    /// contact bisected; a finger that touches nothing stops at `q`.
+    pub fn close_fingers<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        open: &HandConfig,
+        q: &HandConfig,
+    ) -> HandConfig {
+        let mut out = *open;
         for f in Finger::ALL {
             let fi = f.index();
             let involved = finger_involved(model, fi);
-            let line = |t: f32| HandConfig::lerp(&open, q, t);
+            let line = |t: f32| HandConfig::lerp(open, q, t);
             let hits = |t: f32| {
-                let boxes = self.hand.finger_boxes(&seated, &line(t), f);
+                let boxes = self.hand.finger_boxes(pose, &line(t), f);
                 self.table_hits(&boxes) > 0 || self.penetrations(ws, cloud, &boxes, 1) > 0
             };
             let end = if involved { SEAT_OVERCLOSE } else { 1.0 };
@@ -1175,7 +1195,7 @@ impl Planner {
             };
             out.q[fi] = line(t).q[fi];
         }
-        Some((seated, out.clamped()))
+        out.clamped()
     }
 
     /// Cloud points swept and table hits on the approach (waypoints before the
