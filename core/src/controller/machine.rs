@@ -984,9 +984,14 @@ impl<B: Backend> Controller<B> {
     }
 
     fn safety_should_stop(&self) -> bool {
-        if self.candidates().is_empty()
-            || self.state.safety_views_now >= self.config.max_safety_views
-        {
+        // The per-phase guard; a budgeted random baseline takes its whole
+        // phase-2 budget in its one safety phase (nbv may have spent it over
+        // several, between reject cycles).
+        let cap = match self.config.strategy {
+            Strategy::Random { budget: Some(b) } => self.config.max_safety_views.max(b.phase2),
+            _ => self.config.max_safety_views,
+        };
+        if self.candidates().is_empty() || self.state.safety_views_now >= cap {
             return true;
         }
         match self.config.strategy {

@@ -603,6 +603,43 @@ fn budgeted_random_executes_when_the_budget_is_spent() {
 }
 
 #[test]
+fn budgeted_random_takes_a_phase_two_budget_above_the_per_phase_guard() {
+    // nbv's 3 phase-2 views came over a reject cycle, each safety phase under
+    // a guard of 2: random spends all 3 in its one safety phase.
+    let budget = ViewBudget {
+        phase1: 2,
+        phase2: 3,
+    };
+    let config = Config {
+        strategy: Strategy::Random {
+            budget: Some(budget),
+        },
+        max_safety_views: 2,
+        ..Config::default()
+    };
+    let mut c = ctrl(Fake::new(34), config);
+    drive(&mut c, &mut Faults::default());
+    let s = c.summary();
+    assert_eq!(s.phase, Phase::Done);
+    assert_eq!(s.rejections, 0);
+    assert_eq!((s.views_phase1, s.views_phase2), (2, 3));
+    // nbv keeps the guard: at most 2 safety views a phase.
+    let mut fake = Fake::new(34);
+    fake.p_initial = std::vec![0.9; 64];
+    fake.p_step = 0.0;
+    let mut c = ctrl(
+        fake,
+        Config {
+            max_safety_views: 2,
+            max_rejections: 0,
+            ..Config::default()
+        },
+    );
+    drive(&mut c, &mut Faults::default());
+    assert!(c.summary().views_phase2 <= 2, "{:?}", c.summary());
+}
+
+#[test]
 fn full_and_single_strategies_skip_the_safety_phase() {
     let mut c = ctrl(
         Fake::new(34),
