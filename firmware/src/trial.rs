@@ -1058,6 +1058,10 @@ mod tests {
         assert_eq!(s.planner.stage1_steps, 12);
         assert_eq!(s.planner.query_samples, 8192);
         assert_eq!(s.capacities.query_per_link, 8192);
+        s.apply_planner_options("stage2_fill=900,hold_mass=0.3")
+            .unwrap();
+        assert_eq!(s.planner.stage2_fill, 900);
+        assert_eq!(s.planner.hold_mass, 0.3);
         // Fewer samples leave the workspace as it was; nothing is a no-op.
         s.apply_planner_options("query_samples=100,").unwrap();
         assert_eq!(s.capacities.query_per_link, 8192);
@@ -1076,6 +1080,10 @@ mod tests {
             "stage2_steps=-3",
             "query_samples=0",
             "query_samples=1000000",
+            "hold_mass=-0.1",
+            "hold_mass=nan",
+            "hold_mass=1000",
+            "stage2_fill=-1",
             "bogus=1",
             "com_sigma",
             // A good item before a bad one is not applied either.
