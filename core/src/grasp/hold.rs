@@ -71,18 +71,14 @@ impl HoldTarget {
     /// `up`. `None` for an empty cloud or non-finite input.
     pub fn of_cloud(cloud: &[SurfacePoint], up: Vec3, mass: f32) -> Option<HoldTarget> {
         let mut b = Aabb::EMPTY;
-        let mut sum = Vec3::zeros();
-        let mut n = 0u32;
         for p in cloud.iter().filter(|p| is_finite3(&p.p)) {
             b.extend(&p.p);
-            sum += p.p;
-            n += 1;
         }
         let len = up.norm();
-        if n == 0 || !(len > 1e-6) || !len.is_finite() || !(mass > 0.0) || !mass.is_finite() {
+        if b.is_empty() || !(len > 1e-6) || !len.is_finite() || !(mass > 0.0) || !mass.is_finite() {
             return None;
         }
-        let com = sum / n as f32;
+        let com = super::planner::centroid(cloud);
         let mut radius: f32 = 0.0;
         for i in 0..8 {
             let c = Vec3::new(

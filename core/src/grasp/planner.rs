@@ -1409,7 +1409,7 @@ fn bisect(mut ok: f32, mut bad: f32, steps: usize, test: impl Fn(f32) -> bool) -
 
 /// The mean of the points' positions (zero for none; non-finite points are
 /// skipped).
-fn centroid(cloud: &[SurfacePoint]) -> Vec3 {
+pub(super) fn centroid(cloud: &[SurfacePoint]) -> Vec3 {
     let mut sum = Vec3::zeros();
     let mut n = 0u32;
     for p in cloud {

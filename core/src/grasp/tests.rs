@@ -594,11 +594,10 @@ fn a_hand_buried_in_a_solid_cannot_be_seated() {
     );
 }
 
-#[test]
-fn the_centre_of_mass_option_only_reranks_by_the_distance_across_gravity() {
-    let (m, _, _) = learn(PINCH);
-    // The pinch's training box stretched to a bar along y, on the table:
-    // grasps along it all match the pinch alike.
+/// The pinch's training box stretched to a bar along y, on the table: grasps
+/// along it all match the pinch alike, and fewer are valid than an output of
+/// 60 holds.
+fn bar_cloud() -> Vec<SurfacePoint> {
     let mut cloud = Vec::new();
     synthetic::box_surface(
         Vec3::new(0.01, 0.02, 0.04),
@@ -607,24 +606,54 @@ fn the_centre_of_mass_option_only_reranks_by_the_distance_across_gravity() {
         false,
         |p| cloud.push(p),
     );
+    cloud
+}
+
+/// The planner of the bar tests: the table at z = 0, 2048 query samples.
+fn bar_config() -> PlannerConfig {
+    PlannerConfig {
+        table: Some(Plane {
+            normal: Vec3::z(),
+            offset: 0.0,
+        }),
+        query_samples: 2048,
+        ..PlannerConfig::default()
+    }
+}
+
+/// Plans 60 outputs from 600 stage-one candidates (seed 5) and hands the
+/// planner, its workspace, the ranked candidates and the statistics to `then`.
+fn plan_on_bar<R>(
+    m: &GraspModel,
+    cloud: &[SurfacePoint],
+    cfg: PlannerConfig,
+    then: impl FnOnce(&Planner, &PlannerWorkspace<'_>, Vec<Candidate>, PlanStats) -> R,
+) -> R {
+    let mut b = Buffers::new(cloud.len(), 2048, 600);
+    let mut ws = b.ws();
+    let mut out = vec![Candidate::ZERO; 60];
+    let planner = Planner::new(cfg);
+    let s = planner
+        .plan(m, cloud, &mut ws, &mut out, &mut Prng::new(5))
+        .unwrap();
+    out.truncate(s.candidates);
+    then(&planner, &ws, out, s)
+}
+
+#[test]
+fn the_centre_of_mass_option_only_reranks_by_the_distance_across_gravity() {
+    let (m, _, _) = learn(PINCH);
+    let cloud = bar_cloud();
     let run = |com_sigma: f32| {
-        let mut b = Buffers::new(cloud.len(), 2048, 600);
-        let mut ws = b.ws();
-        let mut out = vec![Candidate::ZERO; 60];
-        let planner = Planner::new(PlannerConfig {
-            table: Some(Plane {
-                normal: Vec3::z(),
-                offset: 0.0,
-            }),
-            query_samples: 2048,
-            com_sigma,
-            ..PlannerConfig::default()
-        });
-        let s = planner
-            .plan(&m, &cloud, &mut ws, &mut out, &mut Prng::new(5))
-            .unwrap();
-        out.truncate(s.candidates);
-        out
+        plan_on_bar(
+            &m,
+            &cloud,
+            PlannerConfig {
+                com_sigma,
+                ..bar_config()
+            },
+            |_, _, out, _| out,
+        )
     };
     let plain = run(0.0);
     let sigma = 0.02;
@@ -698,34 +727,17 @@ fn touching_per_finger_needs_every_involved_finger_on_the_cloud() {
 #[test]
 fn stage_two_fill_goes_down_the_ranking_until_the_output_is_valid_or_the_cap() {
     let (m, _, _) = learn(PINCH);
-    // The bar of the centre-of-mass test: fewer valid candidates than the
-    // output holds after the first round.
-    let mut cloud = Vec::new();
-    synthetic::box_surface(
-        Vec3::new(0.01, 0.02, 0.04),
-        Vec3::new(0.015, 0.12, 0.04),
-        0.004,
-        false,
-        |p| cloud.push(p),
-    );
+    let cloud = bar_cloud();
     let run = |stage2_fill: usize| {
-        let mut b = Buffers::new(cloud.len(), 2048, 600);
-        let mut ws = b.ws();
-        let mut out = vec![Candidate::ZERO; 60];
-        let planner = Planner::new(PlannerConfig {
-            table: Some(Plane {
-                normal: Vec3::z(),
-                offset: 0.0,
-            }),
-            query_samples: 2048,
-            stage2_fill,
-            ..PlannerConfig::default()
-        });
-        let s = planner
-            .plan(&m, &cloud, &mut ws, &mut out, &mut Prng::new(5))
-            .unwrap();
-        out.truncate(s.candidates);
-        (out, s)
+        plan_on_bar(
+            &m,
+            &cloud,
+            PlannerConfig {
+                stage2_fill,
+                ..bar_config()
+            },
+            |_, _, out, s| (out, s),
+        )
     };
     let (first, s0) = run(0);
     assert_eq!(s0.stage1, 600);
@@ -758,38 +770,21 @@ fn stage_two_fill_goes_down_the_ranking_until_the_output_is_valid_or_the_cap() {
 #[test]
 fn the_hold_test_reranks_without_changing_the_candidates() {
     let (m, _, _) = learn(PINCH);
-    let mut cloud = Vec::new();
-    synthetic::box_surface(
-        Vec3::new(0.01, 0.02, 0.04),
-        Vec3::new(0.015, 0.12, 0.04),
-        0.004,
-        false,
-        |p| cloud.push(p),
-    );
+    let cloud = bar_cloud();
     let run = |hold_mass: f32| {
-        let mut b = Buffers::new(cloud.len(), 2048, 600);
-        let mut ws = b.ws();
-        let mut out = vec![Candidate::ZERO; 60];
-        let planner = Planner::new(PlannerConfig {
-            table: Some(Plane {
-                normal: Vec3::z(),
-                offset: 0.0,
-            }),
-            query_samples: 2048,
+        let cfg = PlannerConfig {
             hold_mass,
-            ..PlannerConfig::default()
-        });
-        let s = planner
-            .plan(&m, &cloud, &mut ws, &mut out, &mut Prng::new(5))
-            .unwrap();
-        out.truncate(s.candidates);
-        // The test once more, candidate by candidate, on the same workspace.
-        let target = hold::HoldTarget::of_cloud(&cloud, Vec3::z(), hold_mass.max(0.1)).unwrap();
-        let holds: Vec<bool> = out
-            .iter()
-            .map(|c| planner.holds(&m, &ws, &cloud, c, &target))
-            .collect();
-        (out, s, holds)
+            ..bar_config()
+        };
+        plan_on_bar(&m, &cloud, cfg, |planner, ws, out, s| {
+            // The test once more, candidate by candidate, on the same workspace.
+            let target = hold::HoldTarget::of_cloud(&cloud, Vec3::z(), hold_mass.max(0.1)).unwrap();
+            let holds: Vec<bool> = out
+                .iter()
+                .map(|c| planner.holds(&m, ws, &cloud, c, &target))
+                .collect();
+            (out, s, holds)
+        })
     };
     let (plain, s0, _) = run(0.0);
     let (tested, s1, holds) = run(0.1);
