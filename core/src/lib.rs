@@ -26,6 +26,7 @@
 //! - [`hand`]: the DLR/HIT II hand model, its collision boxes, pads (F_τ) and
 //!   the reach-to-grasp trajectory τ.
 //! - [`perception`]: depth frame → segmented(γ) → Γ ⊎ segmented(γ) → features.
+//! - [`wide`]: the run-time choice of the AVX2 path for the hot lane loops (same results).
 #![no_std]
 #![deny(unsafe_code)]
 #![warn(missing_docs)]
@@ -59,3 +60,4 @@ pub mod rng;
 pub mod snapshot;
 pub mod surface;
 pub mod views;
+pub mod wide;

@@ -303,6 +303,7 @@ impl<'a> SortedGrid<'a> {
     /// `c`: rows whose cells miss the ball are skipped and each row is trimmed
     /// to the cells its chord through the ball crosses (a superset of the
     /// items inside the ball, much smaller than its bounding box's).
+    #[inline(always)]
     pub fn for_each_run_in_ball(&self, c: &Vec3, r: f32, mut f: impl FnMut(usize, usize)) {
         if self.len == 0 || !is_finite3(c) || !(r >= 0.0) || !r.is_finite() {
             return;

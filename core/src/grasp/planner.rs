@@ -966,8 +966,15 @@ impl Planner {
     ) -> u16 {
         let mut n: u32 = 0;
         let bounds = ws.cloud.bounds();
+        let m = self.cfg.collision_margin;
         for b in boxes {
-            let a = b.aabb();
+            // Only points inside the box shrunk by the margin count: query
+            // that box's bounds, and none when the margin leaves nothing.
+            let half = b.half - Vec3::new(m, m, m);
+            if !(half.x > 0.0 && half.y > 0.0 && half.z > 0.0) {
+                continue;
+            }
+            let a = crate::hand::Obb { half, ..*b }.aabb();
             if a.min.x > bounds.max.x
                 || a.min.y > bounds.max.y
                 || a.min.z > bounds.max.z
@@ -979,7 +986,7 @@ impl Planner {
             }
             ws.cloud.for_each_in(&a, |i| {
                 if let Some(p) = cloud.get(i as usize) {
-                    if b.contains_with_margin(&p.p, self.cfg.collision_margin) {
+                    if b.contains_with_margin(&p.p, m) {
                         n += 1;
                     }
                 }

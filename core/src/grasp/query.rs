@@ -374,6 +374,32 @@ impl<'a> QueryDensity<'a> {
     /// over kernels within 2.5σ_p (in [0, 1]); terms whose exponent is below
     /// [`NEGLIGIBLE_EXPONENT`] (relative weight < 5·10⁻⁵) are skipped.
     pub fn density(&self, pose: &Pose, cfg: &QueryConfig) -> f32 {
+        #[cfg(target_arch = "x86_64")]
+        if crate::wide::enabled() {
+            // SAFETY: `wide::enabled` is true only where CPUID and XGETBV
+            // report AVX2 usable.
+            #[allow(unsafe_code)]
+            return unsafe { self.density_avx2(pose, cfg) };
+        }
+        self.density_lanes(pose, cfg)
+    }
+
+    /// [`QueryDensity::density`] compiled for AVX2 (no FMA: the same
+    /// arithmetic, bit for bit).
+    ///
+    /// # Safety
+    /// The processor must support AVX2 and the OS save its registers.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[target_feature(enable = "avx2")]
+    unsafe fn density_avx2(&self, pose: &Pose, cfg: &QueryConfig) -> f32 {
+        self.density_lanes(pose, cfg)
+    }
+
+    /// [`QueryDensity::density`] on the baseline path, whatever
+    /// [`crate::wide`] says (for the tests that compare the paths).
+    #[inline(always)]
+    pub(crate) fn density_lanes(&self, pose: &Pose, cfg: &QueryConfig) -> f32 {
         let x = pose.translation.vector;
         let q = pose.rotation.coords;
         let r = RADIUS_SIGMAS * cfg.sigma_pos;
@@ -391,21 +417,26 @@ impl<'a> QueryDensity<'a> {
         // One partial sum per lane, added up in lane order at the end (the
         // same order on every target).
         let mut acc = [0.0f32; LANES];
-        self.grid.for_each_run_in_ball(&x, r, |s, e| {
-            for b in s / LANES..e.div_ceil(LANES) {
-                let Some(blk) = slots
-                    .get(b * LANES..(b + 1) * LANES)
-                    .and_then(|k| <&[QueryKernel; LANES]>::try_from(k).ok())
-                else {
-                    break;
-                };
-                // Lanes [lo, hi) of this block belong to the run.
-                let base = b * LANES;
-                let lo = s.saturating_sub(base) as f32;
-                let hi = (e - base).min(LANES) as f32;
-                c.add_block(blk, lo, hi, &mut acc);
-            }
-        });
+        self.grid.for_each_run_in_ball(
+            &x,
+            r,
+            #[inline(always)]
+            |s, e| {
+                for b in s / LANES..e.div_ceil(LANES) {
+                    let Some(blk) = slots
+                        .get(b * LANES..(b + 1) * LANES)
+                        .and_then(|k| <&[QueryKernel; LANES]>::try_from(k).ok())
+                    else {
+                        break;
+                    };
+                    // Lanes [lo, hi) of this block belong to the run.
+                    let base = b * LANES;
+                    let lo = s.saturating_sub(base) as f32;
+                    let hi = (e - base).min(LANES) as f32;
+                    c.add_block(blk, lo, hi, &mut acc);
+                }
+            },
+        );
         acc.iter().sum()
     }
 }

@@ -338,6 +338,60 @@ fn query_density_matches_a_direct_sum_and_stays_under_its_bound() {
     assert!(checked > 1000, "{checked}");
 }
 
+#[test]
+fn the_vector_path_gives_the_same_densities_bit_for_bit() {
+    // Where the processor has AVX2, `density` takes the AVX2 build of the
+    // lane loops; the baseline build must agree with it exactly, near the
+    // kernels (every term inside the cut-offs) and anywhere in the box.
+    let (m, cloud, _) = learn(POWER);
+    let mut b = Buffers::new(cloud.len(), 4096, 10);
+    let mut ws = b.ws();
+    let planner = Planner::new(PlannerConfig::default());
+    planner.prepare(&m, &cloud, &mut ws, 3).unwrap();
+    let cfg = planner.cfg.query;
+    let mut rng = Prng::new(21);
+    let (mut compared, mut positive) = (0, 0);
+    for l in m.involved_links() {
+        let d = ws.query(l).unwrap();
+        for i in 0..2000 {
+            let pose = if i % 2 == 0 {
+                let k = d.sample(&mut rng).unwrap();
+                let dp = Vec3::new(
+                    rng.gaussian(0.0, 0.005),
+                    rng.gaussian(0.0, 0.005),
+                    rng.gaussian(0.0, 0.005),
+                );
+                let dr = Rot3::from_scaled_axis(Vec3::new(
+                    rng.gaussian(0.0, 0.2),
+                    rng.gaussian(0.0, 0.2),
+                    rng.gaussian(0.0, 0.2),
+                ));
+                Pose::from_parts((k.pos + dp).into(), dr * k.rot)
+            } else {
+                let b = d.kernel(0).unwrap().pos;
+                let p = b + Vec3::new(
+                    rng.uniform(-0.1, 0.1),
+                    rng.uniform(-0.1, 0.1),
+                    rng.uniform(-0.1, 0.1),
+                );
+                let r = Rot3::from_scaled_axis(Vec3::new(
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-3.0, 3.0),
+                    rng.uniform(-3.0, 3.0),
+                ));
+                Pose::from_parts(p.into(), r)
+            };
+            let wide = d.density(&pose, &cfg);
+            let narrow = d.density_lanes(&pose, &cfg);
+            assert_eq!(wide.to_bits(), narrow.to_bits(), "{wide} {narrow}");
+            compared += 1;
+            positive += (narrow > 0.0) as usize;
+        }
+    }
+    assert!(compared >= 10_000, "{compared}");
+    assert!(positive > compared / 3, "{positive} of {compared}");
+}
+
 /// Query kernels of `m`'s involved links on `cloud` whose link origin lies
 /// inside `inner` (and all of them), with the back-of-surface test reaching
 /// `back_reach`.
@@ -401,6 +455,56 @@ fn links_go_behind_a_surface_only_where_its_back_is_unseen() {
     };
     let (behind_kept, all) = kernels_inside(&m, &front, &behind, 0.1);
     assert!(behind_kept > all / 4, "{behind_kept} of {all}");
+}
+
+#[test]
+fn penetrations_count_exactly_the_cloud_points_inside_the_shrunk_boxes() {
+    // The collision expert's count against a brute-force count over every
+    // cloud point and hand box, for hands pushed into the demonstration's
+    // box at random (the boxes' world poses may round differently by an ulp,
+    // hence the two margins either side).
+    let (m, cloud, demo) = learn(POWER);
+    let mut b = Buffers::new(cloud.len(), 1024, 10);
+    let mut ws = b.ws();
+    let planner = Planner::new(PlannerConfig::default());
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    let hand = crate::hand::HandModel::default();
+    let margin = planner.cfg.collision_margin;
+    let brute = |pose: &Pose, q: &crate::hand::HandConfig, margin: f32| {
+        hand.collision_boxes(pose, q)
+            .iter()
+            .map(|b| {
+                cloud
+                    .iter()
+                    .filter(|p| b.contains_with_margin(&p.p, margin))
+                    .count()
+            })
+            .sum::<usize>()
+    };
+    let mut rng = Prng::new(4);
+    let mut hits = 0;
+    for _ in 0..60 {
+        let dp = Vec3::new(
+            rng.gaussian(0.0, 0.02),
+            rng.gaussian(0.0, 0.02),
+            rng.gaussian(0.0, 0.02),
+        );
+        let dr = Rot3::from_scaled_axis(Vec3::new(
+            rng.gaussian(0.0, 0.3),
+            rng.gaussian(0.0, 0.3),
+            rng.gaussian(0.0, 0.3),
+        ));
+        let pose = Pose::from_parts((demo.translation.vector + dp).into(), dr * demo.rotation);
+        let q = m.config.at(rng.next_f32());
+        let got = planner.evaluate(&m, &cloud, &ws, &pose, &q).3 as usize;
+        let (lo, hi) = (
+            brute(&pose, &q, margin + 1e-5),
+            brute(&pose, &q, margin - 1e-5),
+        );
+        assert!(lo <= got && got <= hi, "{lo} <= {got} <= {hi}");
+        hits += (got > 0) as usize;
+    }
+    assert!(hits > 10, "{hits}");
 }
 
 #[test]
