@@ -71,6 +71,14 @@ fn plan(
     (out, stats)
 }
 
+/// Three independent N(0, σ²) draws, x then y then z.
+fn gaussian3(rng: &mut Prng, sigma: f32) -> Vec3 {
+    let x = rng.gaussian(0.0, sigma);
+    let y = rng.gaussian(0.0, sigma);
+    let z = rng.gaussian(0.0, sigma);
+    Vec3::new(x, y, z)
+}
+
 /// Position (m) and angle (rad) between two hand poses.
 fn pose_error(a: &Pose, b: &Pose) -> (f32, f32) {
     let d = (a.translation.vector - b.translation.vector).norm();
@@ -284,17 +292,8 @@ fn query_density_matches_a_direct_sum_and_stays_under_its_bound() {
         let mut rng = Prng::new(9);
         for _ in 0..400 {
             let k = ks[rng.below(ks.len() as u32) as usize];
-            let pos = k.pos
-                + Vec3::new(
-                    rng.gaussian(0.0, 0.006),
-                    rng.gaussian(0.0, 0.006),
-                    rng.gaussian(0.0, 0.006),
-                );
-            let rot = Rot3::from_scaled_axis(Vec3::new(
-                rng.gaussian(0.0, 0.3),
-                rng.gaussian(0.0, 0.3),
-                rng.gaussian(0.0, 0.3),
-            )) * k.rot;
+            let pos = k.pos + gaussian3(&mut rng, 0.006);
+            let rot = Rot3::from_scaled_axis(gaussian3(&mut rng, 0.3)) * k.rot;
             let pose = Pose::from_parts(pos.into(), rot);
             let got = d.density(&pose, &cfg) as f64;
             // The same terms, summed over every kernel.
@@ -356,16 +355,8 @@ fn the_vector_path_gives_the_same_densities_bit_for_bit() {
         for i in 0..2000 {
             let pose = if i % 2 == 0 {
                 let k = d.sample(&mut rng).unwrap();
-                let dp = Vec3::new(
-                    rng.gaussian(0.0, 0.005),
-                    rng.gaussian(0.0, 0.005),
-                    rng.gaussian(0.0, 0.005),
-                );
-                let dr = Rot3::from_scaled_axis(Vec3::new(
-                    rng.gaussian(0.0, 0.2),
-                    rng.gaussian(0.0, 0.2),
-                    rng.gaussian(0.0, 0.2),
-                ));
+                let dp = gaussian3(&mut rng, 0.005);
+                let dr = Rot3::from_scaled_axis(gaussian3(&mut rng, 0.2));
                 Pose::from_parts((k.pos + dp).into(), dr * k.rot)
             } else {
                 let b = d.kernel(0).unwrap().pos;
@@ -471,29 +462,13 @@ fn penetrations_count_exactly_the_cloud_points_inside_the_shrunk_boxes() {
     let hand = crate::hand::HandModel::default();
     let margin = planner.cfg.collision_margin;
     let brute = |pose: &Pose, q: &crate::hand::HandConfig, margin: f32| {
-        hand.collision_boxes(pose, q)
-            .iter()
-            .map(|b| {
-                cloud
-                    .iter()
-                    .filter(|p| b.contains_with_margin(&p.p, margin))
-                    .count()
-            })
-            .sum::<usize>()
+        points_in(&cloud, &hand.collision_boxes(pose, q), margin)
     };
     let mut rng = Prng::new(4);
     let mut hits = 0;
     for _ in 0..60 {
-        let dp = Vec3::new(
-            rng.gaussian(0.0, 0.02),
-            rng.gaussian(0.0, 0.02),
-            rng.gaussian(0.0, 0.02),
-        );
-        let dr = Rot3::from_scaled_axis(Vec3::new(
-            rng.gaussian(0.0, 0.3),
-            rng.gaussian(0.0, 0.3),
-            rng.gaussian(0.0, 0.3),
-        ));
+        let dp = gaussian3(&mut rng, 0.02);
+        let dr = Rot3::from_scaled_axis(gaussian3(&mut rng, 0.3));
         let pose = Pose::from_parts((demo.translation.vector + dp).into(), dr * demo.rotation);
         let q = m.config.at(rng.next_f32());
         let got = planner.evaluate(&m, &cloud, &ws, &pose, &q).3 as usize;
