@@ -2,6 +2,14 @@
 //! the hardware drivers.
 #![deny(unsafe_code)]
 
+/// `println!` for the commands' output, without its panic when stdout is
+/// closed: see [`out_line`].
+macro_rules! outln {
+    ($($t:tt)*) => {
+        $crate::out_line(format_args!($($t)*))
+    };
+}
+
 mod cmd;
 
 use clap::{Parser, Subcommand};
@@ -93,6 +101,22 @@ enum BenchWhat {
         #[arg(long)]
         json: bool,
     },
+}
+
+/// Writes one line to stdout. When the reader has gone (`gazegrasp run --json
+/// | head`), the process ends quietly with success, as Unix filters do,
+/// instead of panicking the way `println!` does; any other write error ends
+/// it with a message and failure.
+fn out_line(args: std::fmt::Arguments<'_>) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = out.write_fmt(args).and_then(|()| out.write_all(b"\n")) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("error: writing to stdout: {e}");
+        std::process::exit(1);
+    }
 }
 
 fn main() -> std::process::ExitCode {

@@ -121,7 +121,7 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
                 "memory_vs_octomap": x.bytes as f64 / a.octomap_bytes,
             })
         };
-        println!(
+        outln!(
             "{}",
             serde_json::json!({
                 "bench": "map",
@@ -151,7 +151,7 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
         );
         return Ok(());
     }
-    println!(
+    outln!(
         "bench map: box-on-table, {}x{} ({} rays), {} mm voxels, one thread, integration call only; \
          times are this thread's CPU time (wall time in brackets; the machine may be shared)",
         k.width,
@@ -159,11 +159,9 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
         k.pixel_count(),
         a.resolution * 1e3
     );
-    println!(
-        "  node size {node_size} bytes; gazegrasp-core has no allocator: no heap use per scan"
-    );
+    outln!("  node size {node_size} bytes; gazegrasp-core has no allocator: no heap use per scan");
     let line = |name: &str, x: &Timing| {
-        println!(
+        outln!(
             "  {name:<11} median {:>8.1} ms [{:>8.1}] (best {:>8.1}, first {:>8.1})  {:>6.1}x OctoMap  \
              {:>8} nodes  {:>9} bytes = {:.3}x OctoMap  ({} free + {} occupied voxel updates)",
             x.median_ms,
@@ -180,12 +178,12 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
     };
     line("projective", &p);
     line("raycast", &r);
-    println!(
+    outln!(
         "  OctoMap 1.9.7 reference: {:.0} ms, {:.1} MB (DOMAIN.md; pass --octomap-ms/--octomap-bytes to use a measurement)",
         a.octomap_ms,
         a.octomap_bytes / 1e6
     );
-    println!(
+    outln!(
         "  agreement projective vs raycast: {:.5} of {} touched voxels ({} projective-only, {} raycast-only, \
          {} free/occupied swaps); occupied voxels {:.5}",
         agree.fraction(),
@@ -196,7 +194,7 @@ fn bench_map(a: &BenchMapArgs) -> Result<()> {
         occ_agree
     );
     let verdict = |ok: bool| if ok { "met" } else { "NOT met" };
-    println!(
+    outln!(
         "  targets: projective >= 50x OctoMap: {}; raycast >= 5x: {}; memory <= 0.3x: {}; agreement >= 99%: {}",
         verdict(a.octomap_ms / p.median_ms >= 50.0),
         verdict(a.octomap_ms / r.median_ms >= 5.0),

@@ -149,9 +149,9 @@ pub fn run(runs: usize, json: bool, opt: Options) -> anyhow::Result<()> {
     let b = measure(runs, opt)?;
     for r in &b {
         if json {
-            println!("{}", serde_json::to_string(r)?);
+            outln!("{}", serde_json::to_string(r)?);
         } else {
-            println!(
+            outln!(
                 "grasp planning ({}): {} points, {} ranked candidates ({} valid; valid per seed {:?}; {} in stage one, {} evaluations): median {:.1} ms wall, {:.1} ms CPU on {} thread(s), min {:.1} ms wall over {} runs (target < 1000 ms)",
                 r.grasp_type,
                 r.cloud_points,
@@ -167,7 +167,7 @@ pub fn run(runs: usize, json: bool, opt: Options) -> anyhow::Result<()> {
                 r.runs
             );
             let s = &r.stats;
-            println!(
+            outln!(
                 "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {}; fingers settled on the cloud {}, hands re-seated {}); moves accepted {}, link densities evaluated {}",
                 s.stage2,
                 s.rejected,

@@ -189,30 +189,31 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
             "trial_threads": threads,
             "octomap_decision_ms": 58_000.0,
         });
-        println!("{j}");
+        outln!("{j}");
     } else {
-        println!(
+        outln!(
             "scene {}, views {:?} integrated, {} candidates, 160×120 rays each",
             a.scene,
             a.views,
             backend.view_count()
         );
-        println!(
+        outln!(
             "information-gain decision (Eq 14): median {gain_med:.1} ms, best {gain_best:.1} ms, CPU {gain_cpu:.1} ms (OctoMap ray casting: ≈ 58 000 ms)"
         );
-        println!("  best view {best_view}, u2 = {:.5}", u[best_view]);
+        outln!("  best view {best_view}, u2 = {:.5}", u[best_view]);
         match (safety, pcoll) {
             (Some(s), Some((t, p))) => {
-                println!(
+                outln!(
                     "safety decision (Eq 17): median {:.1} ms, best {:.1} ms",
-                    s.0, s.1
+                    s.0,
+                    s.1
                 );
-                println!("p_collision (Eq 15): median {:.1} ms, p = {p:.4}", t.0);
+                outln!("p_collision (Eq 15): median {:.1} ms, p = {p:.4}", t.0);
             }
-            _ => println!("no grasp on this cloud: safety decision not timed"),
+            _ => outln!("no grasp on this cloud: safety decision not timed"),
         }
         if let Some((t, n, c)) = trial_ms {
-            println!(
+            outln!(
                 "complete trial (nbv, simulator included): {t:.0} ms wall, {c:.0} ms CPU on {threads} thread(s), {n} views"
             );
         }

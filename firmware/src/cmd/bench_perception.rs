@@ -231,16 +231,20 @@ pub fn measure(scene: &str, runs: usize) -> anyhow::Result<PerceptionBench> {
 pub fn run(scene: &str, runs: usize, json: bool) -> anyhow::Result<()> {
     let b = measure(scene, runs)?;
     if json {
-        println!("{}", serde_json::to_string_pretty(&b)?);
+        outln!("{}", serde_json::to_string_pretty(&b)?);
         return Ok(());
     }
-    println!("perception, one 640x480 frame: {}", b.scene);
-    println!(
+    outln!("perception, one 640x480 frame: {}", b.scene);
+    outln!(
         "  {} valid points, {} object points, {} in Γ, {:.0} neighbours/point; median of {} runs",
-        b.scan_points, b.object_points, b.cloud_points, b.mean_neighbours, b.runs
+        b.scan_points,
+        b.object_points,
+        b.cloud_points,
+        b.mean_neighbours,
+        b.runs
     );
-    println!("  {:<26} {:>9} {:>9}", "stage", "median ms", "min ms");
-    let row = |name: &str, s: &Stage| println!("  {name:<26} {:9.2} {:9.2}", s.median_ms, s.min_ms);
+    outln!("  {:<26} {:>9} {:>9}", "stage", "median ms", "min ms");
+    let row = |name: &str, s: &Stage| outln!("  {name:<26} {:9.2} {:9.2}", s.median_ms, s.min_ms);
     row("back-projection", &b.backproject);
     row("  (rays not cached)", &b.backproject_uncached);
     row("segmentation", &b.segment);

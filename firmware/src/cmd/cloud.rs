@@ -126,7 +126,7 @@ pub fn run(a: &CloudArgs) -> Result<()> {
             &mut cloud,
         )
         .map_err(|e| anyhow!("view {k}: {e}"))?;
-        println!(
+        outln!(
             "view {k}: {} points, {} on the object, Γ now {}",
             rep.scan_points,
             rep.segmentation.object,
@@ -142,7 +142,7 @@ pub fn run(a: &CloudArgs) -> Result<()> {
     let rep =
         compute_features(&cloud, &idx, &fcfg, &mut feats).map_err(|e| anyhow!("features: {e}"))?;
     write_cloud_ply(&a.out, cloud.points(), &feats)?;
-    println!(
+    outln!(
         "cloud: {} points ({} sparse), {:.0} neighbours/point -> {}",
         rep.points,
         rep.sparse,

@@ -24,7 +24,7 @@ pub fn run(args: &DemoArgs) -> anyhow::Result<()> {
     let bytes = gazegrasp_sim::demo::to_bytes(&rec)?;
     std::fs::write(&args.out, &bytes).with_context(|| format!("writing {}", args.out.display()))?;
     let links: Vec<&str> = rec.contacts.iter().map(|l| l.name()).collect();
-    println!(
+    outln!(
         "{} demonstration on {}: {} cloud points, contacts [{}], judge: {}; wrote {} bytes to {}",
         t.name(),
         rec.header.object,

@@ -438,7 +438,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
 
     // The clean summary.
-    println!(
+    outln!(
         "{} trials of {} objects in {elapsed_s:.1} s ({jobs} threads){}",
         records.len(),
         scenes.len(),
@@ -452,7 +452,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         let rs = records_of(&records, *t);
         for st in &strategies {
             let m = summarise(&rs, *st, None);
-            println!(
+            outln!(
                 "α = {:<5} β = {:<6} {:<7} success {:>5.1} % of {:>3}, grasp views {:.2}, views {:.2} + {:.2}, rejections {:.2}, mean p_collision {:.4}",
                 t.alpha,
                 t.beta,
@@ -467,7 +467,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             );
         }
     }
-    println!(
+    outln!(
         "paper (real robot): nbv 80.4 %, random 64.3 %, 4.92 grasp views; outputs in {}",
         a.out.display()
     );

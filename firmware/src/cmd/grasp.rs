@@ -93,7 +93,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
     };
     let score = run.ranked.first().map(|(_, c)| c.score);
     if !args.json {
-        println!(
+        outln!(
             "scene {} views {:?}: Γ has {} points ({:.0} ms)",
             scene.name,
             views,
@@ -101,7 +101,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             cloud_ms
         );
         for (t, s) in &run.stats {
-            println!(
+            outln!(
                 "  {}: {} ranked candidates (stage one {}, stage two {}, rejected {}: penetration {}, table {}, too few links touching {})",
                 t.name(),
                 s.candidates,
@@ -113,7 +113,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
                 s.rejected_touch
             );
         }
-        println!(
+        outln!(
             "  planning {:.0} ms, {} candidates in all",
             plan_ms,
             run.ranked.len()
@@ -124,10 +124,10 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             .take(5)
             .map(|(t, c)| format!("{}:{:.2}", t.name(), c.score))
             .collect();
-        println!("  top scores: {}", top.join(" "));
+        outln!("  top scores: {}", top.join(" "));
         if let Some((t, p)) = &run.chosen {
             let tr = p.candidate.world_from_hand.translation.vector;
-            println!(
+            outln!(
                 "  chosen: {} grasp, hand at ({:.3}, {:.3}, {:.3}), {} contacts:",
                 t.name(),
                 tr.x,
@@ -146,10 +146,10 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
                 }
             }
             for (l, n, w) in &per {
-                println!("    {l:<16} {n:3} points, weight {w:.3}");
+                outln!("    {l:<16} {n:3} points, weight {w:.3}");
             }
         }
-        println!("  judge: {verdict}: {reason}");
+        outln!("  judge: {verdict}: {reason}");
     }
     if let (Some(path), Some((t, p))) = (&args.out, &run.chosen) {
         let doc = serde_json::json!({
@@ -181,7 +181,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             "verdict": verdict,
             "reason": reason,
         });
-        println!("{summary}");
+        outln!("{summary}");
     }
     Ok(())
 }

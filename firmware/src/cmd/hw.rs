@@ -89,10 +89,10 @@ fn print_event(json: bool) -> impl FnMut(&gazegrasp_core::controller::TraceEvent
     move |e| {
         if json {
             if let Ok(s) = serde_json::to_string(e) {
-                println!("{s}");
+                outln!("{s}");
             }
         } else {
-            println!("{}", describe(e));
+            outln!("{}", describe(e));
         }
     }
 }
@@ -131,7 +131,7 @@ fn run_hw(a: &HwRunArgs) -> anyhow::Result<()> {
     link.driver.watchdog = Duration::from_millis(a.watchdog_ms);
     let json = a.trial.json;
     if !json {
-        println!(
+        outln!(
             "gazegrasp hw: scene {}, seed {}, strategy {}; camera: Carmine driver replaying {} ({} frames); hand: DLR/HIT II at {}{}; arm: simulated",
             setup.scene.name,
             setup.seed,
@@ -147,10 +147,10 @@ fn run_hw(a: &HwRunArgs) -> anyhow::Result<()> {
     if json {
         let mut s = summary_json(&report);
         s["hw"] = hw_json(&hw, commands);
-        println!("{s}");
+        outln!("{s}");
     } else {
         let s = &report.summary;
-        println!(
+        outln!(
             "result: {} ({}) — views {} + {}, p_collision {}, {:.1} s on the trial clock, {:.0} ms",
             report.verdict,
             report.reason,
@@ -161,7 +161,7 @@ fn run_hw(a: &HwRunArgs) -> anyhow::Result<()> {
             report.sim_time.as_secs_f64(),
             report.trial_ms
         );
-        println!(
+        outln!(
             "camera: {} frames replayed ({} incomplete, {} missing, {} depth packets, {} sequence gaps)",
             hw.camera.delivered,
             hw.camera.incomplete,
@@ -169,7 +169,7 @@ fn run_hw(a: &HwRunArgs) -> anyhow::Result<()> {
             hw.camera.depth_packets,
             hw.camera.sequence_gaps
         );
-        println!(
+        outln!(
             "hand: {} commands sent, {} feedback received, {} late, {} bad, {} watchdog trips; settled {}; {}",
             hw.hand.sent,
             hw.hand.received,

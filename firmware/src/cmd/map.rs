@@ -161,7 +161,7 @@ pub fn run(a: &MapArgs) -> Result<()> {
         let nodes = m.tree.num_nodes();
         let bytes = m.tree.bytes_used();
         if a.json {
-            println!(
+            outln!(
                 "{}",
                 serde_json::json!({
                     "scan": dir.display().to_string(),
@@ -174,7 +174,7 @@ pub fn run(a: &MapArgs) -> Result<()> {
                 })
             );
         } else {
-            println!(
+            outln!(
                 "{}: {:.1} ms ({:.1} ms CPU), {} free / {} occupied voxel updates, map {} nodes, {} bytes",
                 dir.display(),
                 ms,
@@ -217,9 +217,9 @@ pub fn run(a: &MapArgs) -> Result<()> {
         }
     });
     if a.json {
-        println!("{summary}");
+        outln!("{summary}");
     } else {
-        println!(
+        outln!(
             "map: {} scans, {:.1} ms integrating, {} nodes, {} bytes -> {} ({} bytes)",
             scans.len(),
             total_ms,

@@ -247,7 +247,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let setup = setup_from(args)?;
     let models = learn_models(&parse_types(&args.grasp_type)?)?;
     if !args.json {
-        println!(
+        outln!(
             "gazegrasp: scene {}, seed {}, strategy {}, α = {}, β = {}",
             setup.scene.name,
             setup.seed,
@@ -260,17 +260,17 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
     let report = run_trial(&setup, &models, |e| {
         if json {
             if let Ok(s) = serde_json::to_string(e) {
-                println!("{s}");
+                outln!("{s}");
             }
         } else {
-            println!("{}", describe(e));
+            outln!("{}", describe(e));
         }
     })?;
     if json {
-        println!("{}", summary_json(&report));
+        outln!("{}", summary_json(&report));
     } else {
         if let Some(g) = &report.grasp {
-            println!(
+            outln!(
                 "grasp: {} contacts on {} links, palm at ({:.3}, {:.3}, {:.3}), score {:.2}",
                 g.contacts.len(),
                 g.finger_normals.len(),
@@ -281,7 +281,7 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
             );
         }
         let s = &report.summary;
-        println!(
+        outln!(
             "result: {} ({}) — views {} + {} (grasp fixed after {}), p_collision {}, rejections {}, {:.1} s simulated, {:.0} ms",
             report.verdict,
             report.reason,

@@ -358,7 +358,7 @@ pub fn run(a: &ScanArgs) -> Result<()> {
         &pose_back.translation.vector,
         &pts,
     )?;
-    println!(
+    outln!(
         "scan: {} {}x{}, {} points -> {}",
         a.scene,
         k.width,

@@ -12,14 +12,17 @@ pub struct ScenesArgs {}
 
 /// Prints the table of built-in scenes.
 pub fn run(_a: &ScenesArgs) -> Result<()> {
-    println!(
+    outln!(
         "{:<12} {:>17}  {:>9}  {:>9}  description",
-        "name", "size x×y×z (mm)", "wall (mm)", "mass (kg)"
+        "name",
+        "size x×y×z (mm)",
+        "wall (mm)",
+        "mass (kg)"
     );
     for o in &BUILTIN_OBJECTS {
         let [x, y, z] = o.dims_mm;
         let wall = o.wall_mm.map_or("solid".to_string(), |w| format!("{w:.1}"));
-        println!(
+        outln!(
             "{:<12} {:>17}  {:>9}  {:>9.2}  {}",
             o.name,
             format!("{x:.0} × {y:.0} × {z:.0}"),
@@ -29,11 +32,9 @@ pub fn run(_a: &ScenesArgs) -> Result<()> {
         );
     }
     for name in SCENES {
-        println!(
-            "{name:<12} analytic, exact (no noise), one fixed view: the octree benchmark scene"
-        );
+        outln!("{name:<12} analytic, exact (no noise), one fixed view: the octree benchmark scene");
     }
-    println!(
+    outln!(
         "\nScene files (*.toml, sim/src/scene_file.rs) place OBJ/STL meshes or built-ins on the table; \
          e.g. sim/scenes/sample.toml."
     );
