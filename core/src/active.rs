@@ -82,6 +82,16 @@ pub struct ActiveConfig {
     pub contact_clearance: f32,
     /// Largest hand displacement between swept poses, metres.
     pub sweep_step: f32,
+    /// With several grasp models, plan every one and keep the best-scoring
+    /// grasp. Off by default: the models are planned in their order and the
+    /// first that yields a grasp is taken. A score is a sum over the involved
+    /// links' experts, so a model with more links scores lower: the power
+    /// grasp (15 links) never outscored the pinch in the trials measured
+    /// (README, "Where we stand"), and planning it anyway doubled the
+    /// planner's time. Either way the same draws are taken from the PRNG, so
+    /// the two settings give the same trial whenever a later model would not
+    /// have won.
+    pub every_grasp_type: bool,
 }
 
 impl ActiveConfig {
@@ -108,6 +118,7 @@ impl ActiveConfig {
             collision: CollisionModel::default(),
             contact_clearance: 0.01,
             sweep_step: 0.01,
+            every_grasp_type: false,
         }
     }
 }
@@ -700,9 +711,16 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
                 offset: t.offset,
             });
         }
-        // Plan with every grasp type; keep the best-scoring candidate.
+        // Plan the grasp types in order, each until one yields a grasp (or
+        // every type, keeping the best-scoring candidate).
         let mut best: Option<(usize, Candidate, usize)> = None;
         for (mi, model) in self.models.iter().enumerate() {
+            if best.is_some() && !self.cfg.every_grasp_type {
+                // The draw the plan would have taken (`Planner::plan_forked`
+                // takes exactly one), so the stream goes on as it would.
+                let _ = rng.next_u64();
+                continue;
+            }
             let n = match planner.plan_forked(
                 model,
                 cloud,

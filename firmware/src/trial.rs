@@ -275,12 +275,15 @@ impl TrialSetup {
     /// ≥ 0), `seat_hand=on|off`, `settle_fingers=on|off`,
     /// `touch_fingers=on|off`, `stage1_steps=N`,
     /// `stage2_steps=N` (0 … 10 000), `stage2_fill=N` (0 … 10⁶),
-    /// `hold_mass=KG` (0 … 100) and `query_samples=N` (1 …
-    /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them). Nothing is
-    /// changed when any item is refused.
+    /// `hold_mass=KG` (0 … 100), `query_samples=N` (1 …
+    /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them) and
+    /// `every_type=on|off` (plan every grasp type and keep the best-scoring
+    /// grasp: [`ActiveConfig::every_grasp_type`]). Nothing is changed when any
+    /// item is refused.
     pub fn apply_planner_options(&mut self, list: &str) -> anyhow::Result<()> {
         let mut planner = self.planner;
         let mut caps = self.capacities;
+        let mut every_type = self.active.every_grasp_type;
         for item in list.split(',').map(str::trim).filter(|i| !i.is_empty()) {
             let (key, value) = item
                 .split_once('=')
@@ -337,13 +340,15 @@ impl TrialSetup {
                     planner.query_samples = n;
                     caps.query_per_link = caps.query_per_link.max(n);
                 }
+                "every_type" => every_type = on_off()?,
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, query_samples)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, query_samples, every_type)"
                 ),
             }
         }
         self.planner = planner;
         self.capacities = caps;
+        self.active.every_grasp_type = every_type;
         Ok(())
     }
 }
@@ -1062,6 +1067,9 @@ mod tests {
             .unwrap();
         assert_eq!(s.planner.stage2_fill, 900);
         assert_eq!(s.planner.hold_mass, 0.3);
+        assert!(!s.active.every_grasp_type);
+        s.apply_planner_options("every_type=on").unwrap();
+        assert!(s.active.every_grasp_type);
         // Fewer samples leave the workspace as it was; nothing is a no-op.
         s.apply_planner_options("query_samples=100,").unwrap();
         assert_eq!(s.capacities.query_per_link, 8192);
@@ -1084,16 +1092,18 @@ mod tests {
             "hold_mass=nan",
             "hold_mass=1000",
             "stage2_fill=-1",
+            "every_type=both",
             "bogus=1",
             "com_sigma",
             // A good item before a bad one is not applied either.
             "com_sigma=0.5,seat_hand=2",
+            "every_type=on,bogus=1",
         ] {
             let mut s = setup();
-            let before = (s.planner, s.capacities);
+            let before = (s.planner, s.capacities, s.active);
             let e = s.apply_planner_options(bad).unwrap_err().to_string();
             assert!(!e.is_empty());
-            assert_eq!((s.planner, s.capacities), before, "{bad}: {e}");
+            assert_eq!((s.planner, s.capacities, s.active), before, "{bad}: {e}");
         }
     }
 }

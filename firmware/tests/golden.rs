@@ -55,13 +55,20 @@ fn check(scene: &str, seed: u64) {
 /// The trial with its planner on `threads` threads (the files are blessed
 /// from one thread only).
 fn check_on(scene: &str, seed: u64, threads: usize) {
+    check_with(scene, seed, threads, false);
+}
+
+/// The trial on `threads` threads, planning every grasp type when `every`
+/// (`ActiveConfig::every_grasp_type`; the files are blessed with the default).
+fn check_with(scene: &str, seed: u64, threads: usize, every: bool) {
     let models = learn_models(&GraspType::ALL).unwrap();
     let mut setup = TrialSetup::new(builtin_scene(scene).unwrap(), seed);
     setup.threads = threads;
+    setup.active.every_grasp_type = every;
     let report = run_trial(&setup, &models, |_| {}).unwrap();
     let got = render(&report);
     let path = golden_path(scene, seed);
-    if threads == 1 && std::env::var_os("GAZEGRASP_BLESS").is_some() {
+    if threads == 1 && !every && std::env::var_os("GAZEGRASP_BLESS").is_some() {
         std::fs::create_dir_all(path.parent().unwrap()).unwrap();
         std::fs::write(&path, &got).unwrap();
     }
@@ -115,4 +122,12 @@ fn golden_trace_2() {
 #[test]
 fn golden_trace_0_on_three_threads() {
     check_on(CASES[0].0, CASES[0].1, 3);
+}
+
+/// The same trace with every grasp type planned at every plan: the power
+/// grasp never outscores the pinch on this trial, and the plan it is spared
+/// by default leaves the PRNG streams as they were.
+#[test]
+fn golden_trace_1_planning_every_grasp_type() {
+    check_with(CASES[1].0, CASES[1].1, 1, true);
 }

@@ -442,6 +442,9 @@ impl Planner {
     /// hold test ([`super::hold`]). Zero candidates is a normal outcome
     /// (empty cloud, nothing graspable). Errors only when the cloud does not
     /// fit the workspace.
+    ///
+    /// The plan takes exactly one draw from `rng`, its seed, before anything
+    /// else: every random choice of the plan derives from that seed.
     pub fn plan<const K: usize, const C: usize>(
         &self,
         model: &GraspModel<K, C>,

@@ -154,6 +154,25 @@ fn same_seed_same_ranking() {
 }
 
 #[test]
+fn a_plan_takes_exactly_one_draw_from_its_rng() {
+    // The backend keeps the stream of a grasp type it does not plan by
+    // taking that one draw itself (`ActiveConfig::every_grasp_type`).
+    let (m, cloud, _) = learn(PINCH);
+    for pts in [&cloud[..], &[][..], &cloud[..40]] {
+        let mut b = Buffers::new(cloud.len(), 4096, 200);
+        let mut ws = b.ws();
+        let mut out = vec![Candidate::ZERO; 20];
+        let mut rng = Prng::new(5);
+        let mut expect = rng.clone();
+        let _ = expect.next_u64();
+        Planner::new(PlannerConfig::default())
+            .plan(&m, pts, &mut ws, &mut out, &mut rng)
+            .unwrap();
+        assert_eq!(rng, expect, "{} points", pts.len());
+    }
+}
+
+#[test]
 fn empty_cloud_is_no_grasp() {
     let (m, _, _) = learn(PINCH);
     let (c, stats) = plan(&m, &[], 1, 10);
