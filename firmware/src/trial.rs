@@ -265,6 +265,55 @@ impl TrialSetup {
     }
 }
 
+impl TrialSetup {
+    /// Whether `other` sets up the same trial: every field equal, the scenes
+    /// the same objects (the same shared meshes, poses and masses) on the
+    /// same table.
+    fn same_as(&self, other: &TrialSetup) -> bool {
+        // Destructured so that a new field cannot be forgotten here.
+        let TrialSetup {
+            scene,
+            seed,
+            jitter,
+            controller,
+            active,
+            noise,
+            capacities,
+            max_sim_time,
+            camera,
+            planner,
+            faults,
+            threads,
+        } = self;
+        let same_scene = scene.name == other.scene.name
+            && scene.table == other.scene.table
+            && scene.objects.len() == other.scene.objects.len()
+            && scene
+                .objects
+                .iter()
+                .zip(&other.scene.objects)
+                .all(|(a, b)| {
+                    a.name == b.name
+                        && Arc::ptr_eq(&a.mesh, &b.mesh)
+                        && a.pose() == b.pose()
+                        && a.mass_kg == b.mass_kg
+                        && a.com == b.com
+                });
+        same_scene
+            && *seed == other.seed
+            && *jitter == other.jitter
+            && *controller == other.controller
+            && *active == other.active
+            && *noise == other.noise
+            && *capacities == other.capacities
+            && *max_sim_time == other.max_sim_time
+            && *camera == other.camera
+            && *planner == other.planner
+            && *faults == other.faults
+            && *threads == other.threads
+    }
+}
+
 /// The largest `query_samples` [`TrialSetup::apply_planner_options`] takes
 /// (each sample costs 2 × 16 slots of workspace).
 pub const MAX_QUERY_SAMPLES: usize = 1 << 16;
@@ -579,6 +628,125 @@ pub fn run_trial_observed<O: TrialObserver>(
     run_trial_with(setup, models, &mut devices, |e| {
         observer.borrow_mut().on_event(e)
     })
+}
+
+/// A trial's state right after its first view: the head view integrated
+/// and planned on, the next view not yet chosen. Up to here a trial does
+/// not depend on its strategy — nbv and the random baseline first part at the
+/// choice of the second view — so a trial of another strategy (same scene,
+/// seed and everything else) can go on from it ([`run_trial_from`]) instead
+/// of repeating the first capture, integration and plan. `gazegrasp eval`
+/// does so for the random trial of each object and trial.
+pub struct FirstView {
+    /// [`Trial::checkpoint`] at that point.
+    checkpoint: Vec<u8>,
+    /// The trace up to it.
+    trace: Vec<TraceEvent>,
+    /// The setup it was taken with.
+    setup: TrialSetup,
+}
+
+/// [`run_trial`] (nothing printed) that also keeps the trial's
+/// [`FirstView`], when it reached one: still in phase 1 with one view, the
+/// controller's first frame handled.
+pub fn run_trial_keeping_first_view(
+    setup: &TrialSetup,
+    models: &[Model],
+) -> anyhow::Result<(TrialReport, Option<FirstView>)> {
+    let observer = std::cell::RefCell::new(NoObserver);
+    let mut devices = SimDevices::new(setup.faults.clone().unwrap_or_default(), &observer);
+    let mut storage = HostStorage::new(&setup.capacities, setup.pixels());
+    let mut trial = Trial::new(setup, models, &mut storage, &mut devices)?;
+    let mut first = None;
+    loop {
+        let progress = trial.advance(&mut |_| {})?;
+        if progress == Progress::Ended {
+            break;
+        }
+        if first.is_none() && !trial.faulty {
+            let s = trial.controller().summary();
+            let integrated = trial.trace().iter().any(|e| {
+                matches!(
+                    e.event,
+                    gazegrasp_core::controller::Event::Integrated { .. }
+                )
+            });
+            if s.views == 1 && s.phase.is_phase1() && integrated {
+                let t0 = WallInstant::now();
+                let checkpoint = trial.checkpoint()?;
+                log::debug!(
+                    "first view: {} bytes of checkpoint in {:.1} ms, trial at {:.1} ms",
+                    checkpoint.len(),
+                    t0.elapsed().as_secs_f64() * 1e3,
+                    trial.wall.elapsed().as_secs_f64() * 1e3
+                );
+                first = Some(FirstView {
+                    checkpoint,
+                    trace: trial.trace().to_vec(),
+                    setup: setup.clone(),
+                });
+            }
+        }
+    }
+    Ok((trial.finish()?, first))
+}
+
+/// The trial of `setup` (nothing printed), going on from `first` when it was
+/// taken with the same setup but for the controller's strategy: the same
+/// report as [`run_trial`]'s but for `trial_ms` and `ticks`, which then
+/// count only what was run from `first` on (tested:
+/// `firmware/tests/first_view.rs`). Otherwise (another scene, seed or
+/// setting, or a checkpoint that does not load) the trial runs from its
+/// start. Also returns whether it went on from `first`.
+pub fn run_trial_from(
+    setup: &TrialSetup,
+    models: &[Model],
+    first: Option<&FirstView>,
+) -> anyhow::Result<(TrialReport, bool)> {
+    let observer = std::cell::RefCell::new(NoObserver);
+    let mut devices = SimDevices::new(setup.faults.clone().unwrap_or_default(), &observer);
+    let mut storage = HostStorage::new(&setup.capacities, setup.pixels());
+    let mut trial = Trial::new(setup, models, &mut storage, &mut devices)?;
+    let mut prefix = Vec::new();
+    let t0 = WallInstant::now();
+    if let Some(f) = first.filter(|f| f.shares_prefix_with(setup))
+        && trial.resume(&f.checkpoint).is_ok()
+    {
+        log::debug!("resumed in {:.1} ms", t0.elapsed().as_secs_f64() * 1e3);
+        match trial
+            .runner_mut()
+            .controller_mut()
+            .set_config(setup.controller)
+        {
+            Ok(()) => {
+                log::debug!(
+                    "{} seed {}: going on from the first view",
+                    setup.scene.name,
+                    setup.seed
+                );
+                prefix = f.trace.clone();
+            }
+            Err(_) => trial.restart(),
+        }
+    }
+    while trial.advance(&mut |_| {})? != Progress::Ended {}
+    let mut report = trial.finish()?;
+    let resumed = !prefix.is_empty();
+    if resumed {
+        prefix.append(&mut report.trace);
+        report.trace = prefix;
+    }
+    Ok((report, resumed))
+}
+
+impl FirstView {
+    /// Whether a trial of `setup` goes the same way as this one's up to the
+    /// first view: the same setup in every field but the strategy.
+    fn shares_prefix_with(&self, setup: &TrialSetup) -> bool {
+        let mut other = setup.clone();
+        other.controller.strategy = self.setup.controller.strategy;
+        other.same_as(&self.setup)
+    }
 }
 
 /// [`run_trial`] with the camera and hand of `devices`.

@@ -5,8 +5,10 @@
 //! outputs per setting. The harness (seeds, plan order, reports) is
 //! [`gazegrasp_firmware::eval`].
 
+use std::collections::HashMap;
 use std::io::Write as _;
 use std::path::{Path, PathBuf};
+use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::{Context, Result, anyhow, bail};
@@ -18,7 +20,10 @@ use gazegrasp_firmware::eval::{
     calibration_md, records_of, run_plan, success_svg, summarise, summary_json, table1_md,
     trials_csv,
 };
-use gazegrasp_firmware::trial::{CameraMode, Model, TrialSetup, learn_models, run_trial};
+use gazegrasp_firmware::trial::{
+    CameraMode, FirstView, Model, TrialSetup, learn_models, run_trial, run_trial_from,
+    run_trial_keeping_first_view,
+};
 use gazegrasp_sim::capture::load_scene;
 use gazegrasp_sim::objects::BUILTIN_OBJECTS;
 use gazegrasp_sim::scene::Scene;
@@ -168,8 +173,22 @@ fn make_quick(setup: &mut TrialSetup) {
     setup.controller.max_safety_views = 2;
 }
 
-/// Runs one planned trial; errors become a row with verdict `error`.
-fn run_one(spec: &TrialSpec, scene: &Scene, models: &[Model], base: &TrialSetup) -> TrialOutcome {
+/// The first views of the nbv trials kept for the random trials of the same
+/// object, trial and (α, β) ([`FirstView`]).
+type FirstViews = Mutex<HashMap<(String, u32, u32, u32), FirstView>>;
+
+/// Runs one planned trial; errors become a row with verdict `error`. With
+/// `firsts`, an nbv trial leaves its first view there and the random trial
+/// of the same object, trial and (α, β) takes it and goes on from it rather
+/// than repeat it (the same trial but for `trial_ms`, which then counts from
+/// the shared first view on).
+fn run_one(
+    spec: &TrialSpec,
+    scene: &Scene,
+    models: &[Model],
+    base: &TrialSetup,
+    firsts: Option<&FirstViews>,
+) -> TrialOutcome {
     let mut setup = base.clone();
     setup.scene = scene.clone();
     setup.seed = spec.seed;
@@ -180,7 +199,28 @@ fn run_one(spec: &TrialSpec, scene: &Scene, models: &[Model], base: &TrialSetup)
         ..base.controller
     };
     let wall = Instant::now();
-    match run_trial(&setup, models, |_| {}) {
+    let key = (
+        spec.object.clone(),
+        spec.trial,
+        spec.thresholds.alpha.to_bits(),
+        spec.thresholds.beta.to_bits(),
+    );
+    let result = match (firsts, spec.strategy) {
+        (Some(f), EvalStrategy::Nbv) => {
+            run_trial_keeping_first_view(&setup, models).map(|(report, first)| {
+                if let (Some(first), Ok(mut map)) = (first, f.lock()) {
+                    map.insert(key, first);
+                }
+                report
+            })
+        }
+        (Some(f), EvalStrategy::Random) => {
+            let first = f.lock().ok().and_then(|mut map| map.remove(&key));
+            run_trial_from(&setup, models, first.as_ref()).map(|(report, _)| report)
+        }
+        _ => run_trial(&setup, models, |_| {}),
+    };
+    match result {
         Ok(r) => TrialOutcome {
             success: r.verdict == "success",
             views_phase1: r.summary.views_phase1,
@@ -359,6 +399,11 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         .map_err(|e| anyhow!("progress bar: {e}"))?
         .progress_chars("=> "),
     );
+    // Random goes on from nbv's first view when both run (nbv runs first
+    // in each object and trial: `run_plan`).
+    let firsts: Option<FirstViews> = (strategies.contains(&EvalStrategy::Nbv)
+        && strategies.contains(&EvalStrategy::Random))
+    .then(|| Mutex::new(HashMap::new()));
     let records = run_plan(
         &names,
         a.trials,
@@ -372,7 +417,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
                 .find(|s| s.name == spec.object)
                 .map(|s| &s.scene);
             match scene {
-                Some(scene) => run_one(spec, scene, &models, &base),
+                Some(scene) => run_one(spec, scene, &models, &base, firsts.as_ref()),
                 None => TrialOutcome {
                     success: false,
                     views_phase1: 0,
