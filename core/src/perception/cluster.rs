@@ -87,9 +87,12 @@ fn fill(
     let mut head = 0usize;
     let mut tail = 0usize;
     labels[seed] = id;
-    queue[tail] = seed as u32;
+    let Some(slot) = queue.get_mut(tail) else {
+        return Err(ClusterError::Storage);
+    };
+    *slot = seed as u32;
     tail += 1;
-    let mut bad = false;
+    let mut bad = None;
     while head < tail {
         let i = queue[head] as usize;
         head += 1;
@@ -97,18 +100,23 @@ fn fill(
         index.for_each_within(&p, radius, |j, _, _| {
             let j = j as usize;
             if j >= n {
-                bad = true;
+                bad = Some(ClusterError::IndexMismatch);
                 return;
             }
             if labels[j] == UNSEEN {
                 labels[j] = id;
-                // Each point enters the queue once, so tail ≤ n.
-                queue[tail] = j as u32;
+                // Each point enters the queue once: the queue holds the
+                // component (the caller leaves room for every unlabelled
+                // point).
+                match queue.get_mut(tail) {
+                    Some(slot) => *slot = j as u32,
+                    None => bad = Some(ClusterError::Storage),
+                }
                 tail += 1;
             }
         });
-        if bad {
-            return Err(ClusterError::IndexMismatch);
+        if let Some(e) = bad {
+            return Err(e);
         }
     }
     Ok(tail as u32)
@@ -131,40 +139,52 @@ pub fn filter_clusters(
     let labels = &mut labels[..n];
     let queue = &mut queue[..n];
     let mut rep = ClusterReport::default();
-    // Pass 1: sizes, to know the largest component.
+    // One pass labels every point with its component's number, found in
+    // order. Component c's size goes to queue[n − 1 − c]: the fill of
+    // component c needs at most as many queue slots as points are still
+    // unlabelled, n − (points of the c components before it) ≤ n − c, so it
+    // gets queue[..n − c] and the sizes stay clear of it.
     labels.fill(UNSEEN);
     let mut id = 0u32;
     for i in 0..n {
         if labels[i] == UNSEEN {
-            let s = fill(n, i, id, index, positions, cfg.radius, labels, queue)?;
+            let room = n - id as usize;
+            let s = fill(
+                n,
+                i,
+                id,
+                index,
+                positions,
+                cfg.radius,
+                labels,
+                &mut queue[..room],
+            )?;
             rep.largest = rep.largest.max(s);
+            match room.checked_sub(1).and_then(|k| queue.get_mut(k)) {
+                Some(slot) => *slot = s,
+                None => return Err(ClusterError::Storage),
+            }
             id += 1;
         }
     }
     rep.components = id;
     let keep_at =
         ((rep.largest as f32 * cfg.min_fraction) as u32).max(cfg.min_points.min(rep.largest));
-    // Pass 2: refill each component, keeping the large ones. Components are
-    // found in the same order, so their sizes are recomputed here rather than
-    // stored (no per-component storage is needed).
-    labels.fill(UNSEEN);
-    const KEEP: u32 = u32::MAX - 1;
-    const DROP: u32 = u32::MAX - 2;
-    for i in 0..n {
-        if labels[i] == UNSEEN {
-            let s = fill(n, i, KEEP, index, positions, cfg.radius, labels, queue)?;
-            if s < keep_at {
-                for &q in queue[..s as usize].iter() {
-                    labels[q as usize] = DROP;
-                }
-            } else {
-                rep.kept_components += 1;
-                rep.kept_points += s;
-            }
+    let size = |c: u32| {
+        queue
+            .get(n.wrapping_sub(1 + c as usize))
+            .copied()
+            .unwrap_or(0)
+    };
+    for c in 0..id {
+        let s = size(c);
+        if s >= keep_at {
+            rep.kept_components += 1;
+            rep.kept_points += s;
         }
     }
     for l in labels.iter_mut() {
-        *l = (*l == KEEP) as u32;
+        *l = (size(*l) >= keep_at) as u32;
     }
     Ok(rep)
 }
@@ -233,6 +253,100 @@ mod tests {
             ),
             Err(ClusterError::Storage)
         );
+    }
+
+    /// The components by brute force: union–find over every pair closer
+    /// than the radius.
+    fn components_by_pairs(pts: &[Vec3], r: f32) -> Vec<usize> {
+        fn root(p: &mut [usize], mut i: usize) -> usize {
+            while p[i] != i {
+                p[i] = p[p[i]];
+                i = p[i];
+            }
+            i
+        }
+        let mut parent: Vec<usize> = (0..pts.len()).collect();
+        for i in 0..pts.len() {
+            for j in i + 1..pts.len() {
+                if (pts[i] - pts[j]).norm_squared() <= r * r {
+                    let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+                    parent[a] = b;
+                }
+            }
+        }
+        (0..pts.len()).map(|i| root(&mut parent, i)).collect()
+    }
+
+    #[test]
+    fn keeps_exactly_the_components_a_pairwise_search_finds_large_enough() {
+        let mut rng = crate::rng::Prng::new(3);
+        for trial in 0..20 {
+            // Clumps of random sizes and spreads, some touching, and strays.
+            let mut pts: Vec<Vec3> = Vec::new();
+            for _ in 0..(2 + trial % 5) {
+                let c = Vec3::new(
+                    rng.uniform(-0.1, 0.1),
+                    rng.uniform(-0.1, 0.1),
+                    rng.uniform(0.0, 0.1),
+                );
+                let spread = rng.uniform(0.002, 0.03);
+                for _ in 0..rng.below(300) {
+                    let d = Vec3::new(rng.normal(), rng.normal(), rng.normal()) * spread;
+                    pts.push(c + d);
+                }
+            }
+            for _ in 0..rng.below(40) {
+                pts.push(Vec3::new(
+                    rng.uniform(-0.2, 0.2),
+                    rng.uniform(-0.2, 0.2),
+                    rng.uniform(0.0, 0.2),
+                ));
+            }
+            let n = pts.len();
+            let cfg = ClusterConfig::default();
+            let mut starts = std::vec![0u32; SpatialIndex::starts_len_for(n)];
+            let mut entries = std::vec![IndexEntry::default(); n];
+            let idx = SpatialIndex::build(
+                pts.iter().copied(),
+                cfg.radius * 0.5,
+                &mut starts,
+                &mut entries,
+            )
+            .unwrap();
+            let mut labels = std::vec![7u32; n];
+            let mut queue = std::vec![7u32; n];
+            let p = |i: usize| pts[i];
+            let rep = filter_clusters(n, &p, &idx, &cfg, &mut labels, &mut queue).unwrap();
+
+            let roots = components_by_pairs(&pts, cfg.radius);
+            let size = |r: usize| roots.iter().filter(|&&x| x == r).count() as u32;
+            let mut distinct = roots.clone();
+            distinct.sort_unstable();
+            distinct.dedup();
+            let largest = distinct.iter().map(|&r| size(r)).max().unwrap_or(0);
+            let keep_at =
+                ((largest as f32 * cfg.min_fraction) as u32).max(cfg.min_points.min(largest));
+            assert_eq!(rep.components as usize, distinct.len(), "trial {trial}");
+            assert_eq!(rep.largest, largest, "trial {trial}");
+            let kept: Vec<usize> = distinct
+                .iter()
+                .copied()
+                .filter(|&r| size(r) >= keep_at)
+                .collect();
+            assert_eq!(rep.kept_components as usize, kept.len(), "trial {trial}");
+            assert_eq!(
+                rep.kept_points,
+                kept.iter().map(|&r| size(r)).sum::<u32>(),
+                "trial {trial}"
+            );
+            for i in 0..n {
+                assert_eq!(
+                    labels[i],
+                    kept.contains(&roots[i]) as u32,
+                    "trial {trial} point {i}"
+                );
+            }
+        }
     }
 
     #[test]
