@@ -87,8 +87,9 @@ pub struct ActiveConfig {
     /// first that yields a grasp is taken. A score is a sum over the involved
     /// links' experts, so a model with more links scores lower: the power
     /// grasp (15 links) never outscored the pinch in the trials measured
-    /// (README, "Where we stand"), and planning it anyway doubled the
-    /// planner's time. Either way the same draws are taken from the PRNG, so
+    /// (README, "Grasp types"), and planning it anyway cost more than the
+    /// pinch's own plan (1.8 times on the bench box). Either way the same
+    /// draws are taken from the PRNG, so
     /// the two settings give the same trial whenever a later model would not
     /// have won.
     pub every_grasp_type: bool,

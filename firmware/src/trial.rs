@@ -12,7 +12,9 @@ use std::time::{Duration, Instant as WallInstant};
 use anyhow::{Context, anyhow};
 use gazegrasp_core::active::{ActiveConfig, ActiveStorage, ActiveVision};
 use gazegrasp_core::clock::Instant;
-use gazegrasp_core::controller::{Config, Controller, GraspId, Phase, Summary, TraceEvent};
+use gazegrasp_core::controller::{
+    Config, Controller, GraspId, Phase, Strategy, Summary, TraceEvent,
+};
 use gazegrasp_core::grasp::{
     Candidate, Demonstration, GraspModel, GraspPlan, GraspType, LearnConfig, Planner,
     PlannerConfig, QueryKernel,
@@ -741,8 +743,18 @@ pub fn run_trial_from(
 
 impl FirstView {
     /// Whether a trial of `setup` goes the same way as this one's up to the
-    /// first view: the same setup in every field but the strategy.
+    /// first view: the same setup in every field but the strategy, and both
+    /// strategies nbv or the random baseline. Those two take the head view
+    /// first and, at one view, stop phase 1 only when CHECKSTOP holds (the
+    /// random baseline's budget can only keep it going longer), and no
+    /// first view is kept once phase 1 has stopped. The full-reconstruction
+    /// and single-view baselines stop by their own rules, so they do not
+    /// share it.
     fn shares_prefix_with(&self, setup: &TrialSetup) -> bool {
+        let shares = |s: Strategy| matches!(s, Strategy::Nbv | Strategy::Random { .. });
+        if !(shares(setup.controller.strategy) && shares(self.setup.controller.strategy)) {
+            return false;
+        }
         let mut other = setup.clone();
         other.controller.strategy = self.setup.controller.strategy;
         other.same_as(&self.setup)

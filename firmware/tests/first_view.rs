@@ -48,4 +48,13 @@ fn the_random_trial_from_nbvs_first_view_is_the_fresh_random_trial() {
     let (shared, resumed) = run_trial_from(&other, &models, Some(&first)).unwrap();
     assert!(!resumed);
     same_trial(&fresh, &shared);
+
+    // The single-view baseline stops after the head view, where nbv went
+    // on: it does not share nbv's first view either.
+    let mut single = nbv.clone();
+    single.controller.strategy = Strategy::Single;
+    let fresh = run_trial(&single, &models, |_| {}).unwrap();
+    let (shared, resumed) = run_trial_from(&single, &models, Some(&first)).unwrap();
+    assert!(!resumed);
+    same_trial(&fresh, &shared);
 }
