@@ -8,8 +8,11 @@
 //! lane does the same IEEE operations in the same order either way, so the
 //! results are the same bit for bit (tested:
 //! `grasp::tests::the_vector_path_gives_the_same_densities_bit_for_bit`;
-//! the golden traces are unchanged). On other targets there is one path and
-//! these functions report it off.
+//! the golden traces are unchanged). The projective map integration's voxel
+//! pass (`octree::projective`) takes the path too, testing a ray against a
+//! node's eight children in one 8-lane pass (the same sets as the baseline's
+//! walk, tested there). On other targets there is one path and these
+//! functions report it off.
 
 #[cfg(target_arch = "x86_64")]
 use core::sync::atomic::{AtomicU8, Ordering};

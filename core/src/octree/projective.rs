@@ -820,6 +820,45 @@ impl ProjSweep<'_> {
     /// it passes through, in order; a child the segment leaves before its end
     /// is free, the child holding an endpoint is occupied.
     fn voxels(&mut self, key: Key, hint: u8, out: &mut [Verdict; 8]) {
+        #[cfg(target_arch = "x86_64")]
+        if crate::wide::enabled() {
+            // SAFETY: `wide::enabled` is true only where CPUID and XGETBV
+            // report AVX2 usable.
+            #[allow(unsafe_code)]
+            return unsafe { self.voxels_avx2(key, hint, out) };
+        }
+        self.voxels_with(key, hint, out, &free_children_by_events)
+    }
+
+    /// [`Self::voxels`] compiled for AVX2, the children a ray frees found
+    /// with [`free_children_avx2`] (the same sets, bit for bit: tested).
+    ///
+    /// # Safety
+    /// The processor must support AVX2 and the OS save its registers.
+    #[cfg(target_arch = "x86_64")]
+    #[allow(unsafe_code)]
+    #[target_feature(enable = "avx2")]
+    unsafe fn voxels_avx2(&mut self, key: Key, hint: u8, out: &mut [Verdict; 8]) {
+        self.voxels_with(key, hint, out, &|t, inv, tin, tout| {
+            if t.is_finite() {
+                // SAFETY: this function runs only where AVX2 is usable.
+                unsafe { free_children_avx2(t) }
+            } else {
+                free_children_by_events(t, inv, tin, tout)
+            }
+        })
+    }
+
+    /// [`Self::voxels`] with `free` finding the children a ray leaves
+    /// before its end.
+    #[inline(always)]
+    fn voxels_with(
+        &mut self,
+        key: Key,
+        hint: u8,
+        out: &mut [Verdict; 8],
+        free_of: &impl Fn(&SlabTimes, &[f32; 3], f32, f32) -> u8,
+    ) {
         *out = [Verdict::Skip; 8];
         let b = match self.last.take() {
             Some((k, v)) if k == key => Some(v),
@@ -911,57 +950,18 @@ impl ProjSweep<'_> {
                 ];
                 let mut tin = 0.0f32;
                 let mut tout = f32::MAX;
-                let mut tm = [0.0f32; 3];
+                let mut t = SlabTimes::default();
                 for a in 0..3 {
-                    let t1 = lo[a] * inv[a];
-                    let t2 = hi[a] * inv[a];
-                    tin = tin.max(t1.min(t2));
-                    tout = tout.min(t1.max(t2));
-                    tm[a] = mid[a] * inv[a];
+                    t.lo[a] = lo[a] * inv[a];
+                    t.hi[a] = hi[a] * inv[a];
+                    tin = tin.max(t.lo[a].min(t.hi[a]));
+                    tout = tout.min(t.lo[a].max(t.hi[a]));
+                    t.mid[a] = mid[a] * inv[a];
                 }
                 if !(tin < tout) || tin >= 1.0 {
                     continue;
                 }
-                // Child at entry, then the mid-plane crossings inside the box in order.
-                let mut c = 0usize;
-                let mut ev = [(f32::MAX, 0usize); 3];
-                let mut ne = 0;
-                for a in 0..3 {
-                    if (tm[a] <= tin) == (inv[a] > 0.0) {
-                        c |= 1 << a;
-                    }
-                    if tm[a] > tin && tm[a] < tout {
-                        ev[ne] = (tm[a], a);
-                        ne += 1;
-                    }
-                }
-                if ne > 1 {
-                    if ev[1].0 < ev[0].0 {
-                        ev.swap(0, 1);
-                    }
-                    if ne > 2 {
-                        if ev[2].0 < ev[1].0 {
-                            ev.swap(1, 2);
-                        }
-                        if ev[1].0 < ev[0].0 {
-                            ev.swap(0, 1);
-                        }
-                    }
-                }
-                let mut t0 = tin;
-                for &(t, a) in &ev[..ne] {
-                    if t > 1.0 {
-                        break;
-                    }
-                    if t > t0 {
-                        free |= 1 << c;
-                    }
-                    c ^= 1 << a;
-                    t0 = t;
-                }
-                if tout <= 1.0 && tout > t0 {
-                    free |= 1 << c;
-                }
+                free |= free_of(&t, &inv, tin, tout);
                 if only_free && free == 0xFF {
                     break 'rows;
                 }
@@ -977,6 +977,118 @@ impl ProjSweep<'_> {
             };
         }
     }
+}
+
+/// The times at which a ray (from the sensor at t = 0 to its end at t = 1)
+/// crosses a depth-15 node's planes on each axis: its low faces, its
+/// mid-planes and its high faces (each plane's coordinate, relative to the
+/// sensor, times the ray's inverse direction).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct SlabTimes {
+    lo: [f32; 3],
+    mid: [f32; 3],
+    hi: [f32; 3],
+}
+
+impl SlabTimes {
+    fn is_finite(&self) -> bool {
+        self.lo
+            .iter()
+            .chain(&self.mid)
+            .chain(&self.hi)
+            .all(|t| t.is_finite())
+    }
+}
+
+/// The children of a node that a ray leaves before its end, by walking it
+/// (`tin`, `tout`: where it enters and leaves the node, `tin` ≥ 0): the child
+/// at the entry, then one child further at each mid-plane crossing inside
+/// (`tin`, `tout`), in order, until the ray's end. Any times, infinite or NaN
+/// ones included (rays parallel to an axis).
+#[inline(always)]
+fn free_children_by_events(t: &SlabTimes, inv: &[f32; 3], tin: f32, tout: f32) -> u8 {
+    let tm = t.mid;
+    let mut free = 0u8;
+    let mut c = 0usize;
+    let mut ev = [(f32::MAX, 0usize); 3];
+    let mut ne = 0;
+    for a in 0..3 {
+        if (tm[a] <= tin) == (inv[a] > 0.0) {
+            c |= 1 << a;
+        }
+        if tm[a] > tin && tm[a] < tout {
+            ev[ne] = (tm[a], a);
+            ne += 1;
+        }
+    }
+    if ne > 1 {
+        if ev[1].0 < ev[0].0 {
+            ev.swap(0, 1);
+        }
+        if ne > 2 {
+            if ev[2].0 < ev[1].0 {
+                ev.swap(1, 2);
+            }
+            if ev[1].0 < ev[0].0 {
+                ev.swap(0, 1);
+            }
+        }
+    }
+    let mut t0 = tin;
+    for &(t, a) in &ev[..ne] {
+        if t > 1.0 {
+            break;
+        }
+        if t > t0 {
+            free |= 1 << c;
+        }
+        c ^= 1 << a;
+        t0 = t;
+    }
+    if tout <= 1.0 && tout > t0 {
+        free |= 1 << c;
+    }
+    free
+}
+
+/// [`free_children_by_events`] for finite times, without branches, the
+/// eight children in the lanes of one 256-bit vector: child `j` (bit `a` set
+/// for the upper half on axis `a`) spans [lo, mid] or [mid, hi] of each
+/// axis's times, the ray is inside it from the latest of its slab entries
+/// (and t = 0) to the earliest of its exits, and frees it when that interval
+/// is not empty and ends by t = 1. For finite times the walk visits exactly
+/// these intervals, compared the same way, so the sets are the same (tested:
+/// `the_vector_child_test_frees_the_children_the_walk_frees`).
+///
+/// # Safety
+/// The processor must support AVX2 and the OS save its registers.
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code)]
+#[target_feature(enable = "avx2")]
+#[inline]
+unsafe fn free_children_avx2(t: &SlabTimes) -> u8 {
+    use core::arch::x86_64::*;
+    // Lanes whose child index has bit 0, 1, 2 set take the upper half.
+    const UP: [i32; 3] = [0b1010_1010, 0b1100_1100, 0b1111_0000];
+    let mut tin = _mm256_setzero_ps();
+    let mut tout = _mm256_set1_ps(f32::MAX);
+    macro_rules! axis {
+        ($a:expr) => {{
+            let (l, m, h) = (t.lo[$a], t.mid[$a], t.hi[$a]);
+            let (le, lx) = if l < m { (l, m) } else { (m, l) };
+            let (ue, ux) = if m < h { (m, h) } else { (h, m) };
+            let enter = _mm256_blend_ps::<{ UP[$a] }>(_mm256_set1_ps(le), _mm256_set1_ps(ue));
+            let exit = _mm256_blend_ps::<{ UP[$a] }>(_mm256_set1_ps(lx), _mm256_set1_ps(ux));
+            tin = _mm256_max_ps(tin, enter);
+            tout = _mm256_min_ps(tout, exit);
+        }};
+    }
+    axis!(0);
+    axis!(1);
+    axis!(2);
+    let open = _mm256_cmp_ps::<_CMP_LT_OQ>(tin, tout);
+    let ends = _mm256_cmp_ps::<_CMP_LE_OQ>(tout, _mm256_set1_ps(1.0));
+    _mm256_movemask_ps(_mm256_and_ps(open, ends)) as u8
 }
 
 impl Sweep for ProjSweep<'_> {
@@ -1025,6 +1137,86 @@ mod tests {
     use crate::math::{Pose, look_at};
     use std::vec;
     use std::vec::Vec;
+
+    /// The branch-free AVX2 child test against the walk, on random rays
+    /// through random nodes, many of them through the nodes' mid-planes,
+    /// edges and corners exactly, ending inside the node or starting in it,
+    /// or parallel to a face.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_vector_child_test_frees_the_children_the_walk_frees() {
+        if !crate::wide::available() {
+            return;
+        }
+        let mut rng = crate::rng::Prng::new(17);
+        let mut compared = 0u32;
+        let mut freed = [0u32; 9];
+        for case in 0..400_000u32 {
+            // Coordinates on a coarse lattice half the time, so that rays
+            // meet planes, edges and corners exactly.
+            let q = |rng: &mut crate::rng::Prng, lo: f32, hi: f32| {
+                let v = rng.uniform(lo, hi);
+                if case % 2 == 0 {
+                    libm::roundf(v * 8.0) / 8.0
+                } else {
+                    v
+                }
+            };
+            let size = if case % 2 == 0 {
+                1.0
+            } else {
+                rng.uniform(0.001, 2.0)
+            };
+            let lo = [
+                q(&mut rng, -2.0, 2.0),
+                q(&mut rng, -2.0, 2.0),
+                q(&mut rng, -2.0, 2.0),
+            ];
+            // Mostly rays aimed through a point of the node, ending before,
+            // in or beyond it; some anywhere.
+            let mut end = if case % 5 == 4 {
+                [
+                    q(&mut rng, -3.0, 3.0),
+                    q(&mut rng, -3.0, 3.0),
+                    q(&mut rng, -3.0, 3.0),
+                ]
+            } else {
+                let k = if case % 3 == 0 {
+                    1.0
+                } else {
+                    rng.uniform(0.5, 3.0)
+                };
+                [0, 1, 2].map(|a| (lo[a] + q(&mut rng, 0.0, 1.0) * size) * k)
+            };
+            if case % 7 == 0 {
+                end[(case / 7 % 3) as usize] = 0.0;
+            }
+            let inv = end.map(|c| 1.0 / if c == 0.0 { 1e-30 } else { c });
+            let half = 0.5 * size;
+            let mut t = SlabTimes::default();
+            let (mut tin, mut tout) = (0.0f32, f32::MAX);
+            for a in 0..3 {
+                t.lo[a] = lo[a] * inv[a];
+                t.hi[a] = (lo[a] + size) * inv[a];
+                t.mid[a] = (lo[a] + half) * inv[a];
+                tin = tin.max(t.lo[a].min(t.hi[a]));
+                tout = tout.min(t.lo[a].max(t.hi[a]));
+            }
+            if !(tin < tout) || tin >= 1.0 || !t.is_finite() {
+                continue;
+            }
+            let walk = free_children_by_events(&t, &inv, tin, tout);
+            // SAFETY: AVX2 is available (checked above).
+            #[allow(unsafe_code)]
+            let vector = unsafe { free_children_avx2(&t) };
+            assert_eq!(walk, vector, "case {case}: {t:?}, tin {tin}, tout {tout}");
+            compared += 1;
+            freed[walk.count_ones() as usize] += 1;
+        }
+        // The cases cover rays freeing none to four children.
+        assert!(compared > 200_000, "{compared}");
+        assert!(freed[..5].iter().all(|&n| n > 100), "{freed:?}");
+    }
 
     fn trees(res: f64) -> (Octree<Vec<Node>>, Octree<Vec<Node>>) {
         (
