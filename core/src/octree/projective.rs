@@ -849,7 +849,7 @@ impl ProjSweep<'_> {
         })
     }
 
-    /// [`Self::voxels`] with `free` finding the children a ray leaves
+    /// [`Self::voxels`] with `free_of` finding the children a ray leaves
     /// before its end.
     #[inline(always)]
     fn voxels_with(
