@@ -41,9 +41,7 @@ use crate::nbv::contact;
 use crate::nbv::gain::{GainTable, SensorModel};
 use crate::nbv::grid::{Cell, VirtualCamera, VoxelBlock, ZEntry};
 use crate::nbv::safety::CollisionModel;
-use crate::octree::{
-    IntegrateError, Node, Octree, OctreeConfig, ProjectiveIntegrator, ScanOptions,
-};
+use crate::octree::{Node, Octree, OctreeConfig, ProjectiveIntegrator, ScanOptions};
 use crate::perception::{
     self, CloudPoint, ClusterConfig, FeatureConfig, IndexEntry, Label, ObjectCloud,
     PerceptionConfig, PerceptionError, Scan,
@@ -353,6 +351,121 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
     /// Keeps only the points of Γ's significant clusters in the planner's
     /// view of Γ (see [`crate::perception::cluster`]). On a storage error Γ
     /// is left whole.
+    /// Integrates a frame (Γ, then Λ beside the features of Γ) and, with
+    /// `planner_rng`, plans on the new Γ beside Λ's update: the map is
+    /// neither read nor written by the features or the plan, so the two run
+    /// through [`Fork::join`] (at once where the host has threads) with the
+    /// result of running them in turn. `Err` only before anything changed.
+    #[allow(clippy::type_complexity)]
+    fn integrate_frame(
+        &mut self,
+        v: ViewId,
+        frame: &DepthFrame<'_>,
+        rng: &mut Prng,
+        planner_rng: Option<&mut Prng>,
+    ) -> Result<
+        (
+            FrameReport,
+            Option<Result<Option<GraspReport>, BackendError>>,
+        ),
+        BackendError,
+    > {
+        // Check everything first: a rejected frame changes nothing.
+        if !frame_is_usable(frame) || self.view_pose(v).is_none() {
+            return Err(BackendError::BadFrame);
+        }
+        let mut degraded = false;
+        // Γ ← Γ ⊎ segmented(γ).
+        let view = perception::ViewId(v as u16);
+        let report = perception::integrate_frame(
+            frame,
+            view,
+            &self.cfg.perception,
+            None,
+            rng,
+            &mut self.scan,
+            self.labels,
+            self.segment_scratch,
+            &mut self.cloud,
+        );
+        let object_points = match report {
+            Ok(r) => {
+                self.table = Some(r.segmentation.table.plane);
+                r.merge.added.saturating_add(r.merge.merged)
+            }
+            Err(PerceptionError::Cloud(_)) => {
+                degraded = true;
+                0
+            }
+            Err(PerceptionError::Segment(_)) => 0,
+            Err(PerceptionError::Backproject(_)) => return Err(BackendError::BadFrame),
+        };
+        // Λ ← updateOcTree(Λ, γ, ξ) on one side; the features of Γ (and the
+        // plan) on the other. The map and its integrator are moved out for
+        // the while, so each side holds its own `&mut`.
+        let mut octree = self.octree.take();
+        let mut integrator =
+            core::mem::replace(&mut self.integrator, ProjectiveIntegrator::new(&mut []));
+        let scan_cfg = self.cfg.scan;
+        let fork = self.fork;
+        let mut map_degraded = false;
+        let mut surface_degraded = false;
+        let mut planned = None;
+        let mut planner_rng = planner_rng;
+        fork.join(
+            &mut || {
+                map_degraded = integrator.integrate(&mut octree, frame, &scan_cfg).is_err();
+            },
+            &mut || {
+                surface_degraded = !self.update_surface();
+                if let Some(r) = planner_rng.as_deref_mut() {
+                    planned = Some(self.find_grasp(r));
+                }
+            },
+        );
+        self.octree = octree;
+        self.integrator = integrator;
+        degraded |= map_degraded | surface_degraded;
+        let eye = frame.world_from_camera.translation.vector;
+        if !self.eyes.iter().any(|(w, _)| *w == v) {
+            let _ = self.eyes.push((v, eye));
+        }
+        self.integrated_frames += 1;
+        if degraded {
+            self.degraded_frames += 1;
+        }
+        let report = FrameReport {
+            object_points,
+            cloud_points: self.cloud.len() as u32,
+            map_nodes: self.octree.num_nodes() as u32,
+            degraded,
+        };
+        Ok((report, planned))
+    }
+
+    /// The surface features of the whole Γ, without the specks the cluster
+    /// filter drops. False when they could not be computed (the frame is
+    /// then degraded and Γ has no surface to plan on).
+    fn update_surface(&mut self) -> bool {
+        self.surface_len = 0;
+        let mut ok = false;
+        if let Ok(index) = perception::features::build_feature_index(
+            &self.cloud,
+            &self.cfg.features,
+            self.index_starts,
+            self.index_entries,
+        ) {
+            if perception::compute_features(&self.cloud, &index, &self.cfg.features, self.surface)
+                .is_ok()
+            {
+                self.surface_len = self.cloud.len();
+                ok = true;
+            }
+        }
+        self.drop_specks();
+        ok
+    }
+
     fn drop_specks(&mut self) {
         let n = self.surface_len;
         let surface = &self.surface[..n];
@@ -626,78 +739,18 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         frame: &DepthFrame<'_>,
         rng: &mut Prng,
     ) -> Result<FrameReport, BackendError> {
-        // Check everything first: a rejected frame changes nothing.
-        if !frame_is_usable(frame) || self.view_pose(v).is_none() {
-            return Err(BackendError::BadFrame);
-        }
-        let mut degraded = false;
-        // Γ ← Γ ⊎ segmented(γ).
-        let view = perception::ViewId(v as u16);
-        let report = perception::integrate_frame(
-            frame,
-            view,
-            &self.cfg.perception,
-            None,
-            rng,
-            &mut self.scan,
-            self.labels,
-            self.segment_scratch,
-            &mut self.cloud,
-        );
-        let object_points = match report {
-            Ok(r) => {
-                self.table = Some(r.segmentation.table.plane);
-                r.merge.added.saturating_add(r.merge.merged)
-            }
-            Err(PerceptionError::Cloud(_)) => {
-                degraded = true;
-                0
-            }
-            Err(PerceptionError::Segment(_)) => 0,
-            Err(PerceptionError::Backproject(_)) => return Err(BackendError::BadFrame),
-        };
-        // Λ ← updateOcTree(Λ, γ, ξ).
-        match self
-            .integrator
-            .integrate(&mut self.octree, frame, &self.cfg.scan)
-        {
-            Ok(_) => {}
-            Err(IntegrateError::OutOfNodes { .. }) => degraded = true,
-            Err(_) => degraded = true,
-        }
-        // Surface features of the whole Γ.
-        self.surface_len = 0;
-        if let Ok(index) = perception::features::build_feature_index(
-            &self.cloud,
-            &self.cfg.features,
-            self.index_starts,
-            self.index_entries,
-        ) {
-            if perception::compute_features(&self.cloud, &index, &self.cfg.features, self.surface)
-                .is_ok()
-            {
-                self.surface_len = self.cloud.len();
-            } else {
-                degraded = true;
-            }
-        } else {
-            degraded = true;
-        }
-        self.drop_specks();
-        let eye = frame.world_from_camera.translation.vector;
-        if !self.eyes.iter().any(|(w, _)| *w == v) {
-            let _ = self.eyes.push((v, eye));
-        }
-        self.integrated_frames += 1;
-        if degraded {
-            self.degraded_frames += 1;
-        }
-        Ok(FrameReport {
-            object_points,
-            cloud_points: self.cloud.len() as u32,
-            map_nodes: self.octree.num_nodes() as u32,
-            degraded,
-        })
+        self.integrate_frame(v, frame, rng, None).map(|(r, _)| r)
+    }
+
+    fn integrate_and_plan(
+        &mut self,
+        v: ViewId,
+        frame: &DepthFrame<'_>,
+        rng: &mut Prng,
+        planner_rng: &mut Prng,
+    ) -> Result<(FrameReport, Result<Option<GraspReport>, BackendError>), BackendError> {
+        self.integrate_frame(v, frame, rng, Some(planner_rng))
+            .map(|(r, p)| (r, p.unwrap_or(Ok(None))))
     }
 
     fn find_grasp(&mut self, rng: &mut Prng) -> Result<Option<GraspReport>, BackendError> {

@@ -69,6 +69,22 @@ impl Fork for Threads {
             work();
         });
     }
+
+    /// With more than one thread, `a` runs on a thread of its own while `b`
+    /// runs on the calling one (a `fork` inside `b` then starts its own
+    /// threads beside `a`'s: for a while there are more threads than the
+    /// count, which only the wall time sees).
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        if self.n <= 1 {
+            a();
+            b();
+            return;
+        }
+        std::thread::scope(|s| {
+            s.spawn(a);
+            b();
+        });
+    }
 }
 
 #[cfg(test)]
@@ -164,6 +180,32 @@ mod tests {
             let chunks = |n: usize| n.div_ceil(n.div_ceil(gazegrasp_core::grasp::FORK_CHUNKS));
             assert_eq!(s1.stage2, 40);
             assert_eq!(back.0.load(Ordering::Relaxed), chunks(400) + chunks(40));
+        }
+    }
+
+    #[test]
+    fn join_runs_both_sides_once_on_two_threads_or_in_turn_on_one() {
+        use std::sync::Mutex;
+        for n in [1, 2, 4] {
+            let seen: Mutex<Vec<(char, std::thread::ThreadId)>> = Mutex::new(Vec::new());
+            let note = |c: char| seen.lock().unwrap().push((c, std::thread::current().id()));
+            Threads::new(n).join(&mut || note('a'), &mut || note('b'));
+            let seen = seen.into_inner().unwrap();
+            let mut sides: Vec<char> = seen.iter().map(|s| s.0).collect();
+            sides.sort();
+            assert_eq!(sides, ['a', 'b'], "{n} threads");
+            let here = std::thread::current().id();
+            let b = seen.iter().find(|s| s.0 == 'b').unwrap();
+            let a = seen.iter().find(|s| s.0 == 'a').unwrap();
+            // `b` always runs on the caller; `a` beside it when there are
+            // threads, first and on the caller when there are none.
+            assert_eq!(b.1, here, "{n} threads");
+            if n == 1 {
+                assert_eq!(seen[0].0, 'a');
+                assert_eq!(a.1, here);
+            } else {
+                assert_ne!(a.1, here, "{n} threads");
+            }
         }
     }
 }

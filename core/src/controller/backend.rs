@@ -193,6 +193,24 @@ pub trait Backend {
     /// (a normal outcome). A found grasp occupies a slot until released.
     fn find_grasp(&mut self, rng: &mut Prng) -> Result<Option<GraspReport>, BackendError>;
 
+    /// [`Backend::integrate`] and then, when it succeeded, [`Backend::find_grasp`]
+    /// with `planner_rng`: what a phase-1 frame asks for. The result is the
+    /// frame's report and the plan's outcome; on `Err` nothing was
+    /// integrated and nothing planned. A backend may run parts of the two at
+    /// once where they are independent (the occupancy map's update and the
+    /// plan on Γ), provided the result is what the two calls in turn give;
+    /// the default makes the two calls in turn.
+    fn integrate_and_plan(
+        &mut self,
+        v: ViewId,
+        frame: &DepthFrame<'_>,
+        rng: &mut Prng,
+        planner_rng: &mut Prng,
+    ) -> Result<(FrameReport, Result<Option<GraspReport>, BackendError>), BackendError> {
+        let report = self.integrate(v, frame, rng)?;
+        Ok((report, self.find_grasp(planner_rng)))
+    }
+
     /// The grasp left T (or was superseded); its slot may be reused.
     fn release_grasp(&mut self, id: GraspId);
 

@@ -28,7 +28,9 @@
 //! Alg 5: execute τ* when p < α; otherwise T ← T − {τ*} and cycle back to
 //! phase 1 (with Ω = ∅, as Alg 1 starts).
 
-use super::backend::{Backend, BackendError, GraspId, MAX_VIEWS, Utility, ViewId, ViewMask};
+use super::backend::{
+    Backend, BackendError, GraspId, GraspReport, MAX_VIEWS, Utility, ViewId, ViewMask,
+};
 use super::command::{Command, DeviceFault};
 use super::config::{Config, ConfigError, Strategy};
 use super::phase::{FailReason, Phase};
@@ -504,10 +506,20 @@ impl<B: Backend> Controller<B> {
             Wait::Frame { view: v, .. } if v == view => {}
             _ => return self.unexpected(),
         }
-        let report = match self
-            .backend
-            .integrate(view, frame, &mut self.rng_perception)
-        {
+        let phase1 = self.state.phase.is_phase1();
+        let integrated = if phase1 {
+            self.backend.integrate_and_plan(
+                view,
+                frame,
+                &mut self.rng_perception,
+                &mut self.rng_planner,
+            )
+        } else {
+            self.backend
+                .integrate(view, frame, &mut self.rng_perception)
+                .map(|r| (r, Ok(None)))
+        };
+        let (report, planned) = match integrated {
             Ok(r) => r,
             Err(BackendError::BadFrame) => {
                 self.capture_failed(view);
@@ -527,7 +539,6 @@ impl<B: Backend> Controller<B> {
         self.state.visited.insert(view);
         // |V| ≤ MAX_VIEWS = capacity of `order`; a failed push cannot happen.
         let _ = self.state.order.push(view);
-        let phase1 = self.state.phase.is_phase1();
         if phase1 {
             self.state.views_phase1 = self.state.views_phase1.saturating_add(1);
         } else {
@@ -541,7 +552,7 @@ impl<B: Backend> Controller<B> {
             degraded: report.degraded,
         });
         if phase1 {
-            self.plan();
+            self.plan(planned);
             if self.phase1_should_stop() {
                 self.finish_phase1();
             }
@@ -882,9 +893,10 @@ impl<B: Backend> Controller<B> {
         Ok(best)
     }
 
-    /// τ, Ω = findGrasp(Γ, G); T = append(T, τ).
-    fn plan(&mut self) {
-        match self.backend.find_grasp(&mut self.rng_planner) {
+    /// T = append(T, τ) for the outcome of τ, Ω = findGrasp(Γ, G) (planned
+    /// with the frame, [`Backend::integrate_and_plan`]).
+    fn plan(&mut self, planned: Result<Option<GraspReport>, BackendError>) {
+        match planned {
             Ok(Some(r)) => {
                 if self.state.trajectories.push(r.id).is_err() {
                     // T is full: the new grasp cannot be remembered.

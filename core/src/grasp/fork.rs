@@ -53,6 +53,16 @@ pub trait Fork {
     /// loses its candidates (the plan stays well-formed); a chunk run twice
     /// counts its work twice.
     fn fork(&self, chunks: &mut [Chunk<'_>], job: &(dyn Fn(&mut Chunk<'_>) + Sync));
+
+    /// Calls `a` and `b` once each, possibly at the same time on two
+    /// threads, and returns when both have returned. The two must not
+    /// depend on each other (the borrow checker sees to that: each holds
+    /// its own `&mut`). The default calls `a`, then `b`, on the calling
+    /// thread.
+    fn join(&self, a: &mut (dyn FnMut() + Send), b: &mut (dyn FnMut() + Send)) {
+        a();
+        b();
+    }
 }
 
 /// Runs the chunks one after the other, in order, on the calling thread.

@@ -471,7 +471,7 @@ impl Planner {
     ) -> Result<PlanStats, GraspError> {
         let mut stats = PlanStats::default();
         let seed = rng.next_u64();
-        let any = self.prepare(model, cloud, ws, seed)?;
+        let any = self.prepare_forked(model, cloud, ws, seed, fork)?;
         if !any || out.is_empty() {
             return Ok(stats);
         }
@@ -768,6 +768,20 @@ impl Planner {
         ws: &mut PlannerWorkspace<'_>,
         seed: u64,
     ) -> Result<bool, GraspError> {
+        self.prepare_forked(model, cloud, ws, seed, &Sequential)
+    }
+
+    /// [`Planner::prepare`] with the involved links' densities built in two
+    /// halves through [`Fork::join`] (each link draws from its own stream
+    /// and fills its own density, so the halves are independent).
+    fn prepare_forked<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        cloud: &[SurfacePoint],
+        ws: &mut PlannerWorkspace<'_>,
+        seed: u64,
+        fork: &dyn Fork,
+    ) -> Result<bool, GraspError> {
         if cloud.len() > ws.cloud.capacity() || cloud.len() > u32::MAX as usize {
             return Err(GraspError::CloudTooLarge);
         }
@@ -779,23 +793,43 @@ impl Planner {
         } else {
             ws.occupancy.rebuild(core::iter::empty(), 1.0);
         }
-        let mut any = false;
-        for l in 0..LINKS {
-            if model.involved[l] {
-                let mut r = Prng::derive(seed, &[1, l as u64]);
-                let (occupancy, grid) = (&ws.occupancy, &ws.cloud);
-                let n = ws.query[l].build(
-                    &model.contacts[l],
-                    cloud,
-                    self.cfg.query_samples,
-                    &self.cfg.query,
-                    |s| self.back_seen(occupancy, grid, cloud, s),
-                    &mut r,
-                );
-                any |= n > 0;
-            } else {
-                ws.query[l].clear();
+        // The involved links, dealt alternately to the two halves.
+        let any = {
+            let mut halves: [heapless::Vec<(usize, &mut QueryDensity<'_>), LINKS>; 2] =
+                [heapless::Vec::new(), heapless::Vec::new()];
+            let mut dealt = 0;
+            for (l, q) in ws.query.iter_mut().enumerate() {
+                if model.involved[l] {
+                    // At most LINKS entries in all: a push cannot fail.
+                    let _ = halves[dealt % 2].push((l, q));
+                    dealt += 1;
+                } else {
+                    q.clear();
+                }
             }
+            let (occupancy, grid) = (&ws.occupancy, &ws.cloud);
+            let build = |half: &mut heapless::Vec<(usize, &mut QueryDensity<'_>), LINKS>| {
+                let mut any = false;
+                for (l, q) in half.iter_mut() {
+                    let mut r = Prng::derive(seed, &[1, *l as u64]);
+                    let n = q.build(
+                        &model.contacts[*l],
+                        cloud,
+                        self.cfg.query_samples,
+                        &self.cfg.query,
+                        |s| self.back_seen(occupancy, grid, cloud, s),
+                        &mut r,
+                    );
+                    any |= n > 0;
+                }
+                any
+            };
+            let [mut a, mut b] = halves;
+            let (mut any_a, mut any_b) = (false, false);
+            fork.join(&mut || any_a = build(&mut a), &mut || any_b = build(&mut b));
+            any_a | any_b
+        };
+        for l in 0..LINKS {
             // Q_L ≤ its bound, so ln(Q_L + floor) ≤ ln(bound + floor); a hair
             // of slack for the rounding of logf.
             ws.term_max[l] = if model.involved[l] {

@@ -859,6 +859,24 @@ pub struct Octree<S> {
     pub(crate) al: Alloc,
 }
 
+impl Octree<&mut [Node]> {
+    /// Moves the tree out, leaving in `self` a husk with no pool, which must
+    /// not be used until the tree is moved back in (its lookups index the
+    /// empty pool). For lending the map to another thread while the rest of
+    /// its owner is in use (`ActiveVision`'s frame integration).
+    pub(crate) fn take(&mut self) -> Self {
+        let tree = Octree {
+            pool: core::mem::take(&mut self.pool),
+            grid: self.grid,
+            params: self.params,
+            lo: self.lo,
+            al: self.al,
+        };
+        self.al = Alloc::new();
+        tree
+    }
+}
+
 impl<S: AsRef<[Node]> + AsMut<[Node]>> Octree<S> {
     /// Smallest usable pool: the root and one block.
     pub const MIN_NODES: usize = 9;

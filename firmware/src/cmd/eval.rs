@@ -14,7 +14,6 @@ use std::time::Instant;
 use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use gazegrasp_core::controller::{Config, Strategy, ViewBudget};
-use gazegrasp_core::grasp::GraspType;
 use gazegrasp_firmware::eval::{
     EvalStrategy, Thresholds, TrialOutcome, TrialRecord, TrialSpec, calibration_json,
     calibration_md, records_of, run_plan, success_svg, summarise, summary_json, table1_md,
@@ -72,6 +71,10 @@ pub struct EvalArgs {
     /// `run --planner`), e.g. com_sigma=0 or seat_hand=on.
     #[arg(long)]
     pub planner: Option<String>,
+    /// Grasp types every trial plans with: pinch, power or all (in that
+    /// order, as `run --type`).
+    #[arg(long = "type", default_value = "all")]
+    pub grasp_type: String,
     /// Output directory.
     #[arg(long)]
     pub out: PathBuf,
@@ -362,7 +365,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     if let Some(p) = &a.planner {
         base.apply_planner_options(p)?;
     }
-    let models = learn_models(&GraspType::ALL)?;
+    let models = learn_models(&crate::cmd::run::parse_types(&a.grasp_type)?)?;
     let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
     let jobs = a.jobs.unwrap_or(cores).max(1);
     // Cores the trials leave idle go to each trial's planner (the results
