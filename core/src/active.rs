@@ -28,8 +28,8 @@
 
 use crate::camera::Intrinsics;
 use crate::controller::{
-    Backend, BackendError, FrameReport, GraspId, GraspReport, MAX_VIEWS, MapStats, Utility, ViewId,
-    ViewMask,
+    Backend, BackendError, FrameReport, GraspId, GraspReport, MAX_VIEWS, MapStats, PlannedFrame,
+    Utility, ViewId, ViewMask,
 };
 use crate::depth::DepthFrame;
 use crate::grasp::{
@@ -748,7 +748,7 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         frame: &DepthFrame<'_>,
         rng: &mut Prng,
         planner_rng: &mut Prng,
-    ) -> Result<(FrameReport, Result<Option<GraspReport>, BackendError>), BackendError> {
+    ) -> Result<PlannedFrame, BackendError> {
         self.integrate_frame(v, frame, rng, Some(planner_rng))
             .map(|(r, p)| (r, p.unwrap_or(Ok(None))))
     }

@@ -4,9 +4,7 @@
 //! give — whichever side runs first, and on threads.
 
 use gazegrasp_core::active::{ActiveConfig, ActiveVision};
-use gazegrasp_core::controller::{
-    Backend, BackendError, FrameReport, GraspReport, MAX_VIEWS, MapStats, Utility, ViewMask,
-};
+use gazegrasp_core::controller::{Backend, MAX_VIEWS, MapStats, PlannedFrame, Utility, ViewMask};
 use gazegrasp_core::grasp::GraspType;
 use gazegrasp_core::grasp::{Chunk, Fork, Planner, PlannerConfig, Sequential};
 use gazegrasp_core::rng::Prng;
@@ -31,11 +29,7 @@ impl Fork for Reversed {
 
 /// What a backend's frames gave: per frame its report and plan, then the map's
 /// statistics and the object gain of every view.
-type Outcome = (
-    Vec<(FrameReport, Result<Option<GraspReport>, BackendError>)>,
-    MapStats,
-    Vec<u32>,
-);
+type Outcome = (Vec<PlannedFrame>, MapStats, Vec<u32>);
 
 /// Mug1's views 0, 5 and 20 with a plan after each, through `fork`; with
 /// `combined` by `integrate_and_plan`, otherwise by the two calls in turn.

@@ -172,6 +172,10 @@ pub struct MapStats {
     pub resolution: f32,
 }
 
+/// What [`Backend::integrate_and_plan`] gives: the frame's report and the
+/// plan's outcome (as [`Backend::find_grasp`] gives it).
+pub type PlannedFrame = (FrameReport, Result<Option<GraspReport>, BackendError>);
+
 /// The numeric side of the controller. See the module docs.
 pub trait Backend {
     /// |Ξ| (at most [`MAX_VIEWS`]).
@@ -206,7 +210,7 @@ pub trait Backend {
         frame: &DepthFrame<'_>,
         rng: &mut Prng,
         planner_rng: &mut Prng,
-    ) -> Result<(FrameReport, Result<Option<GraspReport>, BackendError>), BackendError> {
+    ) -> Result<PlannedFrame, BackendError> {
         let report = self.integrate(v, frame, rng)?;
         Ok((report, self.find_grasp(planner_rng)))
     }

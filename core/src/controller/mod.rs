@@ -20,8 +20,8 @@ pub mod trace;
 mod tests;
 
 pub use backend::{
-    Backend, BackendError, FrameReport, GraspId, GraspReport, MAX_VIEWS, MapStats, Utility, ViewId,
-    ViewMask,
+    Backend, BackendError, FrameReport, GraspId, GraspReport, MAX_VIEWS, MapStats, PlannedFrame,
+    Utility, ViewId, ViewMask,
 };
 pub use command::{Command, DeviceFault};
 pub use config::{Config, ConfigError, Strategy, ViewBudget};
