@@ -991,6 +991,9 @@ struct SlabTimes {
 }
 
 impl SlabTimes {
+    /// Whether every time is finite (the vector child test's condition; it
+    /// exists on x86-64 only, and so does this).
+    #[cfg(any(target_arch = "x86_64", test))]
     fn is_finite(&self) -> bool {
         self.lo
             .iter()
