@@ -348,28 +348,19 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         self.degraded_frames
     }
 
-    /// Keeps only the points of Γ's significant clusters in the planner's
-    /// view of Γ (see [`crate::perception::cluster`]). On a storage error Γ
-    /// is left whole.
     /// Integrates a frame (Γ, then Λ beside the features of Γ) and, with
     /// `planner_rng`, plans on the new Γ beside Λ's update: the map is
     /// neither read nor written by the features or the plan, so the two run
     /// through [`Fork::join`] (at once where the host has threads) with the
-    /// result of running them in turn. `Err` only before anything changed.
-    #[allow(clippy::type_complexity)]
+    /// result of running them in turn. Without `planner_rng` the plan's
+    /// outcome is `Ok(None)`. `Err` only before anything changed.
     fn integrate_frame(
         &mut self,
         v: ViewId,
         frame: &DepthFrame<'_>,
         rng: &mut Prng,
         planner_rng: Option<&mut Prng>,
-    ) -> Result<
-        (
-            FrameReport,
-            Option<Result<Option<GraspReport>, BackendError>>,
-        ),
-        BackendError,
-    > {
+    ) -> Result<PlannedFrame, BackendError> {
         // Check everything first: a rejected frame changes nothing.
         if !frame_is_usable(frame) || self.view_pose(v).is_none() {
             return Err(BackendError::BadFrame);
@@ -410,7 +401,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         let fork = self.fork;
         let mut map_degraded = false;
         let mut surface_degraded = false;
-        let mut planned = None;
+        let mut planned = Ok(None);
         let mut planner_rng = planner_rng;
         fork.join(
             &mut || {
@@ -419,7 +410,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             &mut || {
                 surface_degraded = !self.update_surface();
                 if let Some(r) = planner_rng.as_deref_mut() {
-                    planned = Some(self.find_grasp(r));
+                    planned = self.find_grasp(r);
                 }
             },
         );
@@ -466,6 +457,9 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         ok
     }
 
+    /// Keeps only the points of Γ's significant clusters in the planner's
+    /// view of Γ (see [`crate::perception::cluster`]). On a storage error Γ
+    /// is left whole.
     fn drop_specks(&mut self) {
         let n = self.surface_len;
         let surface = &self.surface[..n];
@@ -750,7 +744,6 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         planner_rng: &mut Prng,
     ) -> Result<PlannedFrame, BackendError> {
         self.integrate_frame(v, frame, rng, Some(planner_rng))
-            .map(|(r, p)| (r, p.unwrap_or(Ok(None))))
     }
 
     fn find_grasp(&mut self, rng: &mut Prng) -> Result<Option<GraspReport>, BackendError> {
