@@ -15,6 +15,10 @@
 
 use crate::math::{Aabb, Vec3, is_finite3};
 
+/// Cells of a row whose x gaps a ball query tables (see
+/// [`SortedGrid::for_each_run_in_ball`]).
+const ROW_CELLS: usize = 16;
+
 /// A cell-sorted grid of indexed positions over caller-owned storage.
 #[derive(Debug)]
 pub struct SortedGrid<'a> {
@@ -253,6 +257,13 @@ impl<'a> SortedGrid<'a> {
         ]
     }
 
+    /// The x coordinate of [`SortedGrid::cell_of`] alone (the same
+    /// arithmetic).
+    #[inline(always)]
+    fn cell_x(&self, x: f32) -> u32 {
+        (((x - self.origin.x) * self.inv_cell) as u32).min(self.dims[0] - 1)
+    }
+
     fn key(&self, x: u32, y: u32, z: u32) -> usize {
         ((z * self.dims[1] + y) * self.dims[0] + x) as usize
     }
@@ -326,6 +337,20 @@ impl<'a> SortedGrid<'a> {
         let r2 = r * r * (1.0 + 1e-4) + 1e-12;
         let gap = |v: f32, lo: f32, cell: f32| (lo - v).max(v - (lo + cell)).max(0.0);
         let table = &self.storage[..self.cells];
+        // The squared x gaps of the row's cells, once per query: a row then
+        // keeps the cells whose gap fits in its chord's half-length (the
+        // cells the chord crosses) without a square root. Balls wider than
+        // the table take the chord's ends by `sqrt`.
+        let nx = (hi[0] - lo[0] + 1) as usize;
+        let mut gx2 = [0.0f32; ROW_CELLS];
+        let tabled = nx <= ROW_CELLS;
+        if tabled {
+            for (i, g2) in gx2.iter_mut().enumerate().take(nx) {
+                let x = lo[0] + i as u32;
+                let g = gap(c.x, self.origin.x + x as f32 * self.cell, self.cell);
+                *g2 = g * g;
+            }
+        }
         for z in lo[2]..=hi[2] {
             let dz = gap(c.z, self.origin.z + z as f32 * self.cell, self.cell);
             let rz = r2 - dz * dz;
@@ -338,9 +363,20 @@ impl<'a> SortedGrid<'a> {
                 if ry < 0.0 {
                     continue;
                 }
-                let h = libm::sqrtf(ry);
-                let x0 = self.cell_of(&Vec3::new(c.x - h, 0.0, 0.0))[0].max(lo[0]);
-                let x1 = self.cell_of(&Vec3::new(c.x + h, 0.0, 0.0))[0].min(hi[0]);
+                let (x0, x1) = if tabled {
+                    let row = &gx2[..nx];
+                    let Some(a) = row.iter().position(|&g2| g2 <= ry) else {
+                        continue;
+                    };
+                    let b = row.iter().rposition(|&g2| g2 <= ry).unwrap_or(a);
+                    (lo[0] + a as u32, lo[0] + b as u32)
+                } else {
+                    let h = libm::sqrtf(ry);
+                    (
+                        self.cell_x(c.x - h).max(lo[0]),
+                        self.cell_x(c.x + h).min(hi[0]),
+                    )
+                };
                 let k0 = self.key(x0, y, z);
                 let k1 = self.key(x1, y, z);
                 let start = if k0 == 0 { 0 } else { table[k0 - 1].0 as usize };
@@ -503,7 +539,13 @@ mod tests {
                 rng.uniform(-0.12, 0.12),
                 rng.uniform(-0.02, 0.22),
             );
-            let r = rng.uniform(0.0, 0.04);
+            // Mostly balls whose rows fit the x-gap table; one in five wider
+            // (more than `ROW_CELLS` cells across: chord ends by sqrt).
+            let r = if rng.below(5) == 0 {
+                rng.uniform(0.09, 0.11)
+            } else {
+                rng.uniform(0.0, 0.04)
+            };
             let mut found = 0;
             g.for_each_run_in_ball(&c, r, |s, e| {
                 for &i in &order[s..e] {

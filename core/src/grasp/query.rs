@@ -464,7 +464,9 @@ impl BlockQuery {
     fn add_block(&self, blk: &[QueryKernel; LANES], lo: f32, hi: f32, acc: &mut [f32; LANES]) {
         let [px, py, pz, qx, qy, qz, qw, w] = blk;
         let mut ex = [0.0f32; LANES];
-        let mut inside = [false; LANES];
+        // All ones for a lane inside the cut-offs, else zero (a bit mask, so
+        // the lane loops compile to vector compares and ands).
+        let mut inside = [0u32; LANES];
         for l in 0..LANES {
             let dx = px.lanes[l] - self.x[0];
             let dy = py.lanes[l] - self.x[1];
@@ -477,14 +479,16 @@ impl BlockQuery {
                 .abs();
             ex[l] = self.kappa * (dot - 1.0) - d2 * self.inv2s2;
             let li = LANE_INDEX[l];
-            inside[l] = (li >= lo) & (li < hi) & (d2 < self.r2) & (ex[l] > NEGLIGIBLE_EXPONENT);
+            let ok = (li >= lo) & (li < hi) & (d2 < self.r2) & (ex[l] > NEGLIGIBLE_EXPONENT);
+            inside[l] = (ok as u32).wrapping_neg();
         }
-        if !inside.iter().fold(false, |a, &b| a | b) {
+        if inside.iter().fold(0, |a, &b| a | b) == 0 {
             return;
         }
         for l in 0..LANES {
             let v = w.lanes[l] * fastexp::exp_lane(ex[l]);
-            acc[l] += if inside[l] { v } else { 0.0 };
+            // +0 for a lane outside (what adding nothing gives, bit for bit).
+            acc[l] += f32::from_bits(v.to_bits() & inside[l]);
         }
     }
 }
