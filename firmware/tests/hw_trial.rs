@@ -12,7 +12,7 @@
 //! its later views follow the controller's choices and are regenerated with
 //! `REGENERATE` when view selection changes.
 //!
-//! Run with `cargo test -p gazegrasp-firmware --features hw`.
+//! Part of `cargo test --workspace` (feature `hw`, on by default).
 
 use std::net::SocketAddr;
 use std::time::Duration;
@@ -33,7 +33,7 @@ use gazegrasp_sim::arm::SimClock;
 use gazegrasp_sim::scene::builtin_scene;
 
 const CAPTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/captures/mug1-seed1.ggcap");
-const REGENERATE: &str = "cargo run -p gazegrasp-firmware --features hw -- hw record --scene mug1 --seed 1 --out firmware/captures/mug1-seed1.ggcap";
+const REGENERATE: &str = "cargo run -p gazegrasp-firmware -- hw record --scene mug1 --seed 1 --out firmware/captures/mug1-seed1.ggcap";
 
 /// The trial the capture was recorded from: `gazegrasp hw record`'s defaults.
 fn setup() -> TrialSetup {
