@@ -50,12 +50,16 @@ pub fn exp_lane(x: f32) -> f32 {
     // Not `clamp`: that keeps NaN, and NaN must not reach the exponent bits.
     #[allow(clippy::manual_clamp)]
     let x = x.max(-87.0).min(88.0);
-    let n = (x * core::f32::consts::LOG2_E + ROUND) - ROUND;
+    let t = x * core::f32::consts::LOG2_E + ROUND;
+    let n = t - ROUND;
     let f = ((x - n * LN2_HI) - n * LN2_LO) * core::f32::consts::LOG2_E;
     let p = 1.0
         + f * (0.693_146_9
             + f * (0.240_222_38 + f * (0.055_508_93 + f * (0.009_671_698 + f * 0.001_321_867_2))));
-    let bits = ((n as i32 + 127) as u32) << 23;
+    // t = 1.5·2²³ + n with n ∈ [−126, 127] holds n in its low mantissa bits
+    // (its ulp is 1): the exponent bits of 2ⁿ in integer arithmetic, which
+    // vectorises, where `n as i32` (saturating) would not.
+    let bits = t.to_bits().wrapping_sub(ROUND.to_bits()).wrapping_add(127) << 23;
     p * f32::from_bits(bits)
 }
 

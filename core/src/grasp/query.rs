@@ -431,8 +431,8 @@ impl<'a> QueryDensity<'a> {
                     };
                     // Lanes [lo, hi) of this block belong to the run.
                     let base = b * LANES;
-                    let lo = s.saturating_sub(base) as f32;
-                    let hi = (e - base).min(LANES) as f32;
+                    let lo = s.saturating_sub(base);
+                    let hi = (e - base).min(LANES);
                     c.add_block(blk, lo, hi, &mut acc);
                 }
             },
@@ -450,8 +450,26 @@ struct BlockQuery {
     r2: f32,
 }
 
-/// Lane numbers as f32, for branch-free lane masks.
-const LANE_INDEX: [f32; LANES] = [0.0, 1.0, 2.0, 3.0, 4.0, 5.0, 6.0, 7.0];
+/// `FROM[k]`: all ones in lanes `k..`, zero before (k = 0 ..= LANES).
+const FROM: [[u32; LANES]; LANES + 1] = lane_masks(false);
+/// `BELOW[k]`: all ones in lanes `..k`, zero from k on.
+const BELOW: [[u32; LANES]; LANES + 1] = lane_masks(true);
+
+const fn lane_masks(below: bool) -> [[u32; LANES]; LANES + 1] {
+    let mut m = [[0u32; LANES]; LANES + 1];
+    let mut k = 0;
+    while k <= LANES {
+        let mut l = 0;
+        while l < LANES {
+            if (l < k) == below {
+                m[k][l] = u32::MAX;
+            }
+            l += 1;
+        }
+        k += 1;
+    }
+    m
+}
 
 impl BlockQuery {
     /// Adds the terms of lanes `[lo, hi)` of one block to `acc`, lane by lane
@@ -461,8 +479,10 @@ impl BlockQuery {
     /// ball: far in orientation or beyond the radius). The sums are the same
     /// either way, bit for bit: a skipped lane would add +0.
     #[inline(always)]
-    fn add_block(&self, blk: &[QueryKernel; LANES], lo: f32, hi: f32, acc: &mut [f32; LANES]) {
+    fn add_block(&self, blk: &[QueryKernel; LANES], lo: usize, hi: usize, acc: &mut [f32; LANES]) {
         let [px, py, pz, qx, qy, qz, qw, w] = blk;
+        let from = FROM.get(lo).unwrap_or(&[0; LANES]);
+        let below = BELOW.get(hi).unwrap_or(&[0; LANES]);
         let mut ex = [0.0f32; LANES];
         // All ones for a lane inside the cut-offs, else zero (a bit mask, so
         // the lane loops compile to vector compares and ands).
@@ -478,9 +498,8 @@ impl BlockQuery {
                 + self.q[3] * qw.lanes[l])
                 .abs();
             ex[l] = self.kappa * (dot - 1.0) - d2 * self.inv2s2;
-            let li = LANE_INDEX[l];
-            let ok = (li >= lo) & (li < hi) & (d2 < self.r2) & (ex[l] > NEGLIGIBLE_EXPONENT);
-            inside[l] = (ok as u32).wrapping_neg();
+            let near = ((d2 < self.r2) & (ex[l] > NEGLIGIBLE_EXPONENT)) as u32;
+            inside[l] = near.wrapping_neg() & from[l] & below[l];
         }
         if inside.iter().fold(0, |a, &b| a | b) == 0 {
             return;
