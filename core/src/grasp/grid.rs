@@ -13,6 +13,8 @@
 //! consecutive x cells is one contiguous run of the sorted order, found in
 //! O(1). No heap.
 
+use core::ops::ControlFlow;
+
 use crate::math::{Aabb, Vec3, is_finite3};
 
 /// Cells of a row whose x gaps a ball query tables (see
@@ -278,11 +280,24 @@ impl<'a> SortedGrid<'a> {
     /// it; callers test exactly). Runs are visited z-major, then y, each
     /// ascending.
     pub fn for_each_run_in(&self, query: &Aabb, mut f: impl FnMut(usize, usize)) {
+        let _ = self.try_for_each_run_in(query, |s, e| {
+            f(s, e);
+            ControlFlow::Continue(())
+        });
+    }
+
+    /// [`SortedGrid::for_each_run_in`] until `f` breaks (then `Break`).
+    #[inline]
+    pub fn try_for_each_run_in(
+        &self,
+        query: &Aabb,
+        mut f: impl FnMut(usize, usize) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
         if self.len == 0 || query.is_empty() {
-            return;
+            return ControlFlow::Continue(());
         }
         if !is_finite3(&query.min) || !is_finite3(&query.max) {
-            return;
+            return ControlFlow::Continue(());
         }
         let b = &self.bounds;
         if query.min.x > b.max.x
@@ -292,7 +307,7 @@ impl<'a> SortedGrid<'a> {
             || query.max.y < b.min.y
             || query.max.z < b.min.z
         {
-            return;
+            return ControlFlow::Continue(());
         }
         let lo = self.cell_of(&query.min);
         let hi = self.cell_of(&query.max);
@@ -304,10 +319,11 @@ impl<'a> SortedGrid<'a> {
                 let start = if k0 == 0 { 0 } else { table[k0 - 1].0 as usize };
                 let end = table[k1].0 as usize;
                 if start < end {
-                    f(start, end);
+                    f(start, end)?;
                 }
             }
         }
+        ControlFlow::Continue(())
     }
 
     /// Like [`SortedGrid::for_each_run_in`] for the ball of radius `r` about
@@ -448,17 +464,28 @@ impl<'a> SortedGrid<'a> {
     /// Calls `f(index)` for every item whose cell overlaps `query` (a superset
     /// of the items inside it; callers test exactly).
     pub fn for_each_in(&self, query: &Aabb, mut f: impl FnMut(u32)) {
+        let _ = self.try_for_each_in(query, |i| {
+            f(i);
+            ControlFlow::Continue(())
+        });
+    }
+
+    /// [`SortedGrid::for_each_in`] until `f` breaks (then `Break`).
+    #[inline]
+    pub fn try_for_each_in(
+        &self,
+        query: &Aabb,
+        mut f: impl FnMut(u32) -> ControlFlow<()>,
+    ) -> ControlFlow<()> {
         let order = &self.storage[..self.len];
         let reordered = self.reordered;
-        self.for_each_run_in(query, |s, e| {
+        self.try_for_each_run_in(query, |s, e| {
             if reordered {
-                (s..e).for_each(|i| f(i as u32));
+                (s..e).try_for_each(|i| f(i as u32))
             } else {
-                for o in &order[s..e] {
-                    f(o.1);
-                }
+                order[s..e].iter().try_for_each(|o| f(o.1))
             }
-        });
+        })
     }
 }
 

@@ -23,6 +23,8 @@
 // Parallel per-link arrays are indexed together; index loops read clearer.
 #![allow(clippy::needless_range_loop)]
 
+use core::ops::ControlFlow;
+
 use super::fork::{Chunk, FORK_CHUNKS, Fork, Sequential, run_chunks};
 use super::grid::SortedGrid;
 use super::model::GraspModel;
@@ -1021,14 +1023,19 @@ impl Planner {
             {
                 continue;
             }
-            ws.cloud.for_each_in(&a, |i| {
+            // Counting stops at the cap (the answer is then the cap).
+            let flow = ws.cloud.try_for_each_in(&a, |i| {
                 if let Some(p) = cloud.get(i as usize) {
                     if b.contains_with_margin(&p.p, m) {
                         n += 1;
+                        if n >= cap as u32 {
+                            return ControlFlow::Break(());
+                        }
                     }
                 }
+                ControlFlow::Continue(())
             });
-            if n >= cap as u32 {
+            if flow.is_break() {
                 break;
             }
         }
