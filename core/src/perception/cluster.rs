@@ -138,6 +138,13 @@ pub fn filter_clusters(
     }
     let labels = &mut labels[..n];
     let queue = &mut queue[..n];
+    // Cells no wider than radius/√3 (with a margin for rounding) link all of
+    // their points: then union–find over cells gives the same components as
+    // the flood fill, testing pairs only between neighbouring cells and only
+    // until one pair links them.
+    if index.cell_size() * 1.7330 < cfg.radius {
+        return by_cells(n, index, cfg, labels, queue);
+    }
     let mut rep = ClusterReport::default();
     // One pass labels every point with its component's number, found in
     // order. Component c's size goes to queue[n − 1 − c]: the fill of
@@ -168,8 +175,7 @@ pub fn filter_clusters(
         }
     }
     rep.components = id;
-    let keep_at =
-        ((rep.largest as f32 * cfg.min_fraction) as u32).max(cfg.min_points.min(rep.largest));
+    let keep_at = keep_at(rep.largest, cfg);
     let size = |c: u32| {
         queue
             .get(n.wrapping_sub(1 + c as usize))
@@ -187,6 +193,148 @@ pub fn filter_clusters(
         *l = (size(*l) >= keep_at) as u32;
     }
     Ok(rep)
+}
+
+/// Smallest size of a kept component, given the largest's.
+fn keep_at(largest: u32, cfg: &ClusterConfig) -> u32 {
+    ((largest as f32 * cfg.min_fraction) as u32).max(cfg.min_points.min(largest))
+}
+
+/// The root of `i`'s set in the parent array `parent` (halving the path).
+fn find(parent: &mut [u32], mut i: u32) -> u32 {
+    loop {
+        let p = parent[i as usize];
+        if p == i {
+            return i;
+        }
+        let g = parent[p as usize];
+        parent[i as usize] = g;
+        i = g;
+    }
+}
+
+/// [`filter_clusters`] by union–find over the index's cells (cells at most
+/// radius/√3 wide, so each cell's points are linked): the same components
+/// (the link test is the flood fill's, `|p − q|² ≤ r²`, symmetric bit for
+/// bit), so the same labels and report. `labels` holds the parents, `queue`
+/// the sizes.
+fn by_cells(
+    n: usize,
+    index: &SpatialIndex<'_>,
+    cfg: &ClusterConfig,
+    labels: &mut [u32],
+    queue: &mut [u32],
+) -> Result<ClusterReport, ClusterError> {
+    for (i, l) in labels.iter_mut().enumerate() {
+        *l = i as u32;
+    }
+    if index.entries().iter().any(|e| e.idx as usize >= n) {
+        return Err(ClusterError::IndexMismatch);
+    }
+    let r2 = cfg.radius * cfg.radius;
+    // Cell pairs are skipped by their gap with some slack: a point can round
+    // into a neighbouring cell.
+    let reach = r2 * 1.001 + 1e-12;
+    let cell = index.cell_size();
+    // Cells up to m apart can hold linked points.
+    let m = (cfg.radius / cell) as i64 + 2;
+    let [nx, ny, nz] = index.dims();
+    let gap = |d: i64| ((d.abs() - 1).max(0) as f32 * cell) * ((d.abs() - 1).max(0) as f32 * cell);
+    for z in 0..nz {
+        for y in 0..ny {
+            for x in 0..nx {
+                let a = index.cell_entries(x, y, z);
+                let Some(first) = a.first() else {
+                    continue;
+                };
+                // A cell's points are linked to each other.
+                let ra = find(labels, first.idx);
+                for e in &a[1..] {
+                    let re = find(labels, e.idx);
+                    if re != ra {
+                        labels[re as usize] = ra;
+                    }
+                }
+                // Neighbouring cells after this one in storage order.
+                for dz in 0..=m {
+                    let gz = gap(dz);
+                    if gz > reach {
+                        break;
+                    }
+                    for dy in -m..=m {
+                        if dz == 0 && dy < 0 {
+                            continue;
+                        }
+                        let gy = gz + gap(dy);
+                        if gy > reach {
+                            continue;
+                        }
+                        for dx in -m..=m {
+                            if dz == 0 && dy == 0 && dx <= 0 {
+                                continue;
+                            }
+                            if gy + gap(dx) > reach {
+                                continue;
+                            }
+                            let (bx, by, bz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
+                            if bx < 0 || by < 0 || bx >= nx as i64 || by >= ny as i64 {
+                                continue;
+                            }
+                            let b = index.cell_entries(bx as u32, by as u32, bz as u32);
+                            let Some(bf) = b.first() else {
+                                continue;
+                            };
+                            let ra = find(labels, first.idx);
+                            let rb = find(labels, bf.idx);
+                            if ra == rb || !linked(a, b, r2) {
+                                continue;
+                            }
+                            labels[rb as usize] = ra;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // Roots everywhere, then sizes by root.
+    for i in 0..n as u32 {
+        labels[i as usize] = find(labels, i);
+    }
+    queue.fill(0);
+    for &l in labels.iter() {
+        queue[l as usize] += 1;
+    }
+    let mut rep = ClusterReport::default();
+    for (i, &l) in labels.iter().enumerate() {
+        if l as usize == i {
+            rep.components += 1;
+            rep.largest = rep.largest.max(queue[i]);
+        }
+    }
+    let keep = keep_at(rep.largest, cfg);
+    for (i, &l) in labels.iter().enumerate() {
+        if l as usize == i && queue[i] >= keep {
+            rep.kept_components += 1;
+            rep.kept_points += queue[i];
+        }
+    }
+    for l in labels.iter_mut() {
+        *l = (queue[*l as usize] >= keep) as u32;
+    }
+    Ok(rep)
+}
+
+/// Whether some point of `a` is within `√r2` of some point of `b` (the flood
+/// fill's test).
+fn linked(a: &[super::spatial::IndexEntry], b: &[super::spatial::IndexEntry], r2: f32) -> bool {
+    a.iter().any(|p| {
+        b.iter().any(|q| {
+            let dx = q.p.x - p.p.x;
+            let dy = q.p.y - p.p.y;
+            let dz = q.p.z - p.p.z;
+            dx * dx + dy * dy + dz * dz <= r2
+        })
+    })
 }
 
 #[cfg(test)]
@@ -306,13 +454,11 @@ mod tests {
             let cfg = ClusterConfig::default();
             let mut starts = std::vec![0u32; SpatialIndex::starts_len_for(n)];
             let mut entries = std::vec![IndexEntry::default(); n];
-            let idx = SpatialIndex::build(
-                pts.iter().copied(),
-                cfg.radius * 0.5,
-                &mut starts,
-                &mut entries,
-            )
-            .unwrap();
+            // Cells of half the radius take the union–find over cells; of the
+            // radius, the flood fill.
+            let cell = if trial % 2 == 0 { 0.5 } else { 1.0 } * cfg.radius;
+            let idx =
+                SpatialIndex::build(pts.iter().copied(), cell, &mut starts, &mut entries).unwrap();
             let mut labels = std::vec![7u32; n];
             let mut queue = std::vec![7u32; n];
             let p = |i: usize| pts[i];
@@ -346,6 +492,55 @@ mod tests {
                     "trial {trial} point {i}"
                 );
             }
+        }
+    }
+
+    #[test]
+    fn isolated_pairs_link_exactly_within_the_radius_in_any_direction() {
+        // Pairs 0.5–1.1 radii apart in random directions, each pair far from
+        // the others: a pair is one component exactly when its distance is
+        // within the radius, whichever cells its points fall in (up to three
+        // cells apart per axis at half-radius cells).
+        let mut rng = crate::rng::Prng::new(11);
+        let cfg = ClusterConfig {
+            radius: 0.01,
+            min_fraction: 0.0,
+            min_points: 2,
+        };
+        for cell in [0.5, 0.55, 1.0] {
+            let mut pts: Vec<Vec3> = Vec::new();
+            for i in 0..400 {
+                let base = Vec3::new((i % 20) as f32, (i / 20) as f32, (i % 7) as f32) * 0.04;
+                let d = Vec3::new(rng.normal(), rng.normal(), rng.normal()).normalize();
+                pts.push(base);
+                pts.push(base + d * (cfg.radius * rng.uniform(0.5, 1.1)));
+            }
+            let n = pts.len();
+            let mut starts = std::vec![0u32; 1 << 21];
+            let mut entries = std::vec![IndexEntry::default(); n];
+            let idx = SpatialIndex::build(
+                pts.iter().copied(),
+                cell * cfg.radius,
+                &mut starts,
+                &mut entries,
+            )
+            .unwrap();
+            // The cells asked for (not enlarged to fit the table).
+            assert!((idx.cell_size() - cell * cfg.radius).abs() < 1e-6);
+            let mut labels = std::vec![0u32; n];
+            let mut queue = std::vec![0u32; n];
+            let p = |i: usize| pts[i];
+            let rep = filter_clusters(n, &p, &idx, &cfg, &mut labels, &mut queue).unwrap();
+            let mut linked = 0;
+            for k in 0..n / 2 {
+                let d = pts[2 * k + 1] - pts[2 * k];
+                let want = (d.x * d.x + d.y * d.y + d.z * d.z <= cfg.radius * cfg.radius) as u32;
+                assert_eq!(labels[2 * k], want, "cell {cell} pair {k}");
+                assert_eq!(labels[2 * k + 1], want, "cell {cell} pair {k}");
+                linked += want;
+            }
+            assert!(linked > 100 && linked < 350, "{linked}");
+            assert_eq!(rep.components, n as u32 - linked, "cell {cell}");
         }
     }
 

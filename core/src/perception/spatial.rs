@@ -225,6 +225,19 @@ impl<'a> SpatialIndex<'a> {
         self.entries
     }
 
+    /// The entries of cell `(x, y, z)` (empty outside the grid).
+    pub(crate) fn cell_entries(&self, x: u32, y: u32, z: u32) -> &'a [IndexEntry] {
+        let [nx, ny, nz] = self.dims;
+        if x >= nx || y >= ny || z >= nz {
+            return &[];
+        }
+        let k = (z as usize * ny as usize + y as usize) * nx as usize + x as usize;
+        match (self.starts.get(k), self.starts.get(k + 1)) {
+            (Some(&s), Some(&e)) => self.entries.get(s as usize..e as usize).unwrap_or(&[]),
+            _ => &[],
+        }
+    }
+
     /// Calls `f(run)` for each contiguous run of entries that may lie in the
     /// box `[bmin, bmax]`, until `f` returns `false` (then returns `false`).
     #[inline(always)]
