@@ -299,8 +299,19 @@ fn estimate(
     let nr2 = cfg.normal_radius * cfg.normal_radius;
     let near = || d.iter().filter(move |x| x.norm_squared() <= nr2);
     let step = near().count().div_ceil(NORMAL_POINTS).max(1);
-    let mut mom = Moments::default();
+    // That subsample, gathered once for the plane fits below (at most
+    // NORMAL_POINTS: every step-th of at most NORMAL_POINTS · step).
+    let mut sel = [Vec3::zeros(); NORMAL_POINTS];
+    let mut ns = 0;
     for x in near().step_by(step) {
+        if let Some(s) = sel.get_mut(ns) {
+            *s = *x;
+            ns += 1;
+        }
+    }
+    let sel = &sel[..ns];
+    let mut mom = Moments::default();
+    for x in sel {
         mom.add(x);
     }
     let Some(mut n) = smallest_eigvec3(&mom.covariance(), None, 2) else {
@@ -310,7 +321,7 @@ fn estimate(
     for _ in 0..cfg.robust_iterations {
         let c = mom.mean();
         let mut wm = WeightedMoments::default();
-        for (x, wk) in near().step_by(step).zip(w.iter_mut()) {
+        for (x, wk) in sel.iter().zip(w.iter_mut()) {
             let r = (x - c).dot(&n);
             let u = 1.0 - r * r * inv_s2;
             *wk = if u > 0.0 { u * u } else { 0.0 };
