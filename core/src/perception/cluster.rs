@@ -141,8 +141,11 @@ pub fn filter_clusters(
     // Cells no wider than radius/√3 (with a margin for rounding) link all of
     // their points: then union–find over cells gives the same components as
     // the flood fill, testing pairs only between neighbouring cells and only
-    // until one pair links them.
-    if index.cell_size() * 1.7330 < cfg.radius {
+    // until one pair links them. Cells far smaller than the radius would
+    // make too many neighbours; those, and a radius that is not finite,
+    // take the flood fill.
+    let cell = index.cell_size();
+    if cfg.radius.is_finite() && cell * 1.7330 < cfg.radius && cfg.radius < cell * 6.0 {
         return by_cells(n, index, cfg, labels, queue);
     }
     let mut rep = ClusterReport::default();
@@ -541,6 +544,44 @@ mod tests {
             }
             assert!(linked > 100 && linked < 350, "{linked}");
             assert_eq!(rep.components, n as u32 - linked, "cell {cell}");
+        }
+    }
+
+    #[test]
+    fn any_radius_and_cell_size_gives_the_same_components() {
+        // Fine cells (many neighbours: the flood fill), cells for the
+        // union–find, and an infinite radius (everything linked) must agree
+        // with the pairwise search and not panic.
+        let mut rng = crate::rng::Prng::new(5);
+        let pts: Vec<Vec3> = (0..300)
+            .map(|_| {
+                Vec3::new(
+                    rng.uniform(0.0, 0.08),
+                    rng.uniform(0.0, 0.08),
+                    rng.uniform(0.0, 0.02),
+                )
+            })
+            .collect();
+        let n = pts.len();
+        let p = |i: usize| pts[i];
+        for (radius, cell) in [(0.01, 0.0005), (0.01, 0.005), (f32::INFINITY, 0.005)] {
+            let cfg = ClusterConfig {
+                radius,
+                min_fraction: 0.0,
+                min_points: 1,
+            };
+            let mut starts = std::vec![0u32; 1 << 22];
+            let mut entries = std::vec![IndexEntry::default(); n];
+            let idx =
+                SpatialIndex::build(pts.iter().copied(), cell, &mut starts, &mut entries).unwrap();
+            let (mut labels, mut queue) = (std::vec![0u32; n], std::vec![0u32; n]);
+            let rep = filter_clusters(n, &p, &idx, &cfg, &mut labels, &mut queue).unwrap();
+            let roots = components_by_pairs(&pts, radius);
+            let mut distinct = roots.clone();
+            distinct.sort_unstable();
+            distinct.dedup();
+            assert_eq!(rep.components as usize, distinct.len(), "{radius} {cell}");
+            assert_eq!(rep.kept_points, n as u32);
         }
     }
 
