@@ -259,13 +259,6 @@ impl<'a> SortedGrid<'a> {
         ]
     }
 
-    /// The x coordinate of [`SortedGrid::cell_of`] alone (the same
-    /// arithmetic).
-    #[inline(always)]
-    fn cell_x(&self, x: f32) -> u32 {
-        (((x - self.origin.x) * self.inv_cell) as u32).min(self.dims[0] - 1)
-    }
-
     fn key(&self, x: u32, y: u32, z: u32) -> usize {
         ((z * self.dims[1] + y) * self.dims[0] + x) as usize
     }
@@ -389,8 +382,8 @@ impl<'a> SortedGrid<'a> {
                 } else {
                     let h = libm::sqrtf(ry);
                     (
-                        self.cell_x(c.x - h).max(lo[0]),
-                        self.cell_x(c.x + h).min(hi[0]),
+                        self.cell_of(&Vec3::new(c.x - h, 0.0, 0.0))[0].max(lo[0]),
+                        self.cell_of(&Vec3::new(c.x + h, 0.0, 0.0))[0].min(hi[0]),
                     )
                 };
                 let k0 = self.key(x0, y, z);

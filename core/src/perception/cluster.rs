@@ -11,7 +11,7 @@
 //!
 //! Caller-owned storage: one `u32` label and one `u32` queue slot per point.
 
-use super::spatial::SpatialIndex;
+use super::spatial::{IndexEntry, SpatialIndex};
 use crate::math::Vec3;
 
 /// Cluster-filter parameters.
@@ -242,7 +242,11 @@ fn by_cells(
     // Cells up to m apart can hold linked points.
     let m = (cfg.radius / cell) as i64 + 2;
     let [nx, ny, nz] = index.dims();
-    let gap = |d: i64| ((d.abs() - 1).max(0) as f32 * cell) * ((d.abs() - 1).max(0) as f32 * cell);
+    // Squared gap between cells d apart along an axis.
+    let gap = |d: i64| {
+        let g = (d.abs() - 1).max(0) as f32 * cell;
+        g * g
+    };
     for z in 0..nz {
         for y in 0..ny {
             for x in 0..nx {
@@ -329,7 +333,7 @@ fn by_cells(
 
 /// Whether some point of `a` is within `√r2` of some point of `b` (the flood
 /// fill's test).
-fn linked(a: &[super::spatial::IndexEntry], b: &[super::spatial::IndexEntry], r2: f32) -> bool {
+fn linked(a: &[IndexEntry], b: &[IndexEntry], r2: f32) -> bool {
     a.iter().any(|p| {
         b.iter().any(|q| {
             let dx = q.p.x - p.p.x;
