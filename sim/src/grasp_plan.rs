@@ -246,3 +246,58 @@ pub fn judge_plan(scene: &Scene, plan: &GraspPlan) -> Option<Judgement> {
     let planned: Vec<_> = plan.finger_normals.iter().map(|p| p.link).collect();
     Some(Judge::default().judge(&plan.trajectory, &world, &planned))
 }
+
+/// The judge's verdicts on a whole ranking, best first.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RankedVerdicts {
+    /// One verdict name per ranked candidate (`success`, `slip`, `collision`,
+    /// `no_contact`), in ranking order.
+    pub verdicts: Vec<&'static str>,
+}
+
+impl RankedVerdicts {
+    /// Candidates with this verdict.
+    pub fn count(&self, verdict: &str) -> usize {
+        self.verdicts.iter().filter(|v| **v == verdict).count()
+    }
+
+    /// Rank (0 = the planner's choice) of the first candidate that lifts.
+    pub fn first_success(&self) -> Option<usize> {
+        self.verdicts.iter().position(|v| *v == "success")
+    }
+
+    /// Candidates among the best `n` that lift.
+    pub fn success_in_top(&self, n: usize) -> usize {
+        self.verdicts
+            .iter()
+            .take(n)
+            .filter(|v| **v == "success")
+            .count()
+    }
+}
+
+/// Judges every candidate of a ranking (as [`plan`] returns it for `cloud`)
+/// on the scene's true geometry, as if each were the one executed: how many
+/// of the candidates would lift, and how far down the ranking the first is —
+/// the headroom a better ranking has over the planner's choice.
+pub fn judge_ranked(
+    planner: &Planner,
+    scene: &Scene,
+    cloud: &[SurfacePoint],
+    ranked: &[(GraspType, Candidate)],
+) -> Result<RankedVerdicts, String> {
+    let mut models: Vec<(GraspType, GraspModel)> = Vec::new();
+    let mut out = RankedVerdicts::default();
+    for (t, c) in ranked {
+        if !models.iter().any(|(mt, _)| mt == t) {
+            models.push((*t, builtin_model(*t)?));
+        }
+        let m = &models.iter().find(|(mt, _)| mt == t).ok_or("model")?.1;
+        let p: GraspPlan = planner
+            .describe(m, cloud, c, &ContactConfig::default())
+            .map_err(|e| e.to_string())?;
+        let j = judge_plan(scene, &p).ok_or("the scene has no object to judge")?;
+        out.verdicts.push(j.verdict.name());
+    }
+    Ok(out)
+}

@@ -5,7 +5,7 @@
 
 use anyhow::{Context, anyhow};
 use gazegrasp_core::grasp::GraspType;
-use gazegrasp_sim::grasp_plan::{judge_plan, object_cloud, plan, scene_planner};
+use gazegrasp_sim::grasp_plan::{judge_plan, judge_ranked, object_cloud, plan, scene_planner};
 use gazegrasp_sim::threads::Threads;
 use std::time::Instant;
 
@@ -33,6 +33,10 @@ pub struct GraspArgs {
     /// Print one JSON object as the last line.
     #[arg(long)]
     pub json: bool,
+    /// Judge every ranked candidate on the true geometry, not only the chosen
+    /// one: how many would lift, and the rank of the first that does.
+    #[arg(long)]
+    pub judge_all: bool,
     /// Write the chosen grasp (pose, configuration, contacts, τ, F_τ) as JSON.
     #[arg(long, value_name = "GRASP.json")]
     pub out: Option<std::path::PathBuf>,
@@ -92,6 +96,11 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
         ),
     };
     let score = run.ranked.first().map(|(_, c)| c.score);
+    let ranked = if args.judge_all {
+        Some(judge_ranked(&planner, &scene, &cloud, &run.ranked).map_err(anyhow::Error::msg)?)
+    } else {
+        None
+    };
     if !args.json {
         outln!(
             "scene {} views {:?}: Γ has {} points ({:.0} ms)",
@@ -150,6 +159,21 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             }
         }
         outln!("  judge: {verdict}: {reason}");
+        if let Some(r) = &ranked {
+            let n = r.verdicts.len();
+            outln!(
+                "  every candidate judged: {} of {} lift ({:.0} %), {} slip, {} collision, {} no contact; first that lifts at rank {}; {} of the best 10 lift",
+                r.count("success"),
+                n,
+                100.0 * r.count("success") as f64 / n.max(1) as f64,
+                r.count("slip"),
+                r.count("collision"),
+                r.count("no_contact"),
+                r.first_success()
+                    .map_or_else(|| "none".to_string(), |i| i.to_string()),
+                r.success_in_top(10)
+            );
+        }
     }
     if let (Some(path), Some((t, p))) = (&args.out, &run.chosen) {
         let doc = serde_json::json!({
@@ -181,6 +205,23 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             "verdict": verdict,
             "reason": reason,
         });
+        let summary = match (&ranked, summary) {
+            (Some(r), serde_json::Value::Object(mut m)) => {
+                m.insert(
+                    "judged".into(),
+                    serde_json::json!({
+                        "success": r.count("success"),
+                        "slip": r.count("slip"),
+                        "collision": r.count("collision"),
+                        "no_contact": r.count("no_contact"),
+                        "first_success_rank": r.first_success(),
+                        "top10_success": r.success_in_top(10),
+                    }),
+                );
+                serde_json::Value::Object(m)
+            }
+            (_, s) => s,
+        };
         outln!("{summary}");
     }
     Ok(())

@@ -1,0 +1,56 @@
+//! Judging a whole ranking: one verdict per candidate, the first the chosen
+//! grasp's, each candidate judged on its own.
+use gazegrasp_core::grasp::GraspType;
+use gazegrasp_sim::grasp_plan::{judge_plan, judge_ranked, object_cloud, plan, scene_planner};
+use gazegrasp_sim::objects::BUILTIN_OBJECTS;
+use gazegrasp_sim::scene::object_scene;
+use gazegrasp_sim::threads::Threads;
+
+#[test]
+fn every_ranked_candidate_gets_its_own_verdict() {
+    let obj = BUILTIN_OBJECTS.iter().find(|o| o.name == "coke").unwrap();
+    let scene = object_scene(obj);
+    let cloud = object_cloud(&scene, &[0, 20], 1, 0.003).unwrap();
+    let planner = scene_planner(&scene);
+    let run = plan(
+        &planner,
+        &cloud,
+        &[GraspType::Pinch],
+        100,
+        1,
+        &Threads::new(2),
+    )
+    .unwrap();
+    assert!(run.ranked.len() >= 10, "{} candidates", run.ranked.len());
+    let r = judge_ranked(&planner, &scene, &cloud, &run.ranked).unwrap();
+    assert_eq!(r.verdicts.len(), run.ranked.len());
+    // The first is the planner's choice, as `judge_plan` judges it.
+    let (_, chosen) = run.chosen.as_ref().unwrap();
+    assert_eq!(
+        r.verdicts[0],
+        judge_plan(&scene, chosen).unwrap().verdict.name()
+    );
+    let names = ["success", "slip", "collision", "no_contact"];
+    assert_eq!(
+        names.iter().map(|n| r.count(n)).sum::<usize>(),
+        r.verdicts.len()
+    );
+    // On two views of the can some candidates lift and some do not (measured
+    // 2026-12-21: 7 of 21 lift, the first at rank 4; with 300 kept, 25 of 82).
+    assert!(r.count("success") > 0 && r.count("success") < r.verdicts.len());
+    let first = r.first_success().unwrap();
+    assert_eq!(r.verdicts[first], "success");
+    assert!(r.verdicts[..first].iter().all(|v| *v != "success"));
+    assert_eq!(r.success_in_top(first), 0);
+    assert_eq!(r.success_in_top(first + 1), 1);
+    assert_eq!(r.success_in_top(usize::MAX), r.count("success"));
+    // Each candidate is judged on its own: the reversed ranking gets the
+    // reversed verdicts.
+    let mut rev = run.ranked.clone();
+    rev.reverse();
+    let mut back = judge_ranked(&planner, &scene, &cloud, &rev)
+        .unwrap()
+        .verdicts;
+    back.reverse();
+    assert_eq!(back, r.verdicts);
+}
