@@ -68,8 +68,9 @@ enum BenchWhat {
         /// Print JSON lines instead of text.
         #[arg(long)]
         json: bool,
-        /// Back-of-surface test reach, m (the planner's `back_reach`; 0 = off).
-        #[arg(long, default_value_t = 0.0)]
+        /// Back-of-surface test reach, m (the planner's `back_reach`, whose
+        /// default this is; 0 = off).
+        #[arg(long, default_value_t = 0.1)]
         back_reach: f32,
         /// Settle penetrating fingers on the cloud (the planner's `settle_fingers`).
         #[arg(long)]

@@ -1234,12 +1234,12 @@ mod tests {
     fn planner_options_set_what_they_name_and_grow_the_workspace() {
         let mut s = setup();
         s.apply_planner_options(
-            "com_sigma=0, seat_hand=on,settle_fingers=off,touch_fingers=on,back_reach=0.1,stage1_steps=12,query_samples=8192",
+            "com_sigma=0, seat_hand=on,settle_fingers=off,touch_fingers=on,back_reach=0.05,stage1_steps=12,query_samples=8192",
         )
         .unwrap();
         assert_eq!(s.planner.com_sigma, 0.0);
         assert!(s.planner.seat_hand && !s.planner.settle_fingers && s.planner.touch_fingers);
-        assert_eq!(s.planner.back_reach, 0.1);
+        assert_eq!(s.planner.back_reach, 0.05);
         assert_eq!(s.planner.stage1_steps, 12);
         assert_eq!(s.planner.query_samples, 8192);
         assert_eq!(s.capacities.query_per_link, 8192);

@@ -148,9 +148,11 @@ pub struct PlannerConfig {
     /// Cell size of the cloud grid, m.
     pub grid_cell: f32,
     /// How deep behind a surface point the back-of-surface test looks, m
-    /// (see [`Planner::prepare`]); 0, the default, keeps Kopicki's
-    /// assumption everywhere. 0.1 (the hand's span) gave more valid grasps on
-    /// a closed box and fewer successes in trials (README, "Where we stand").
+    /// (see [`Planner::prepare`]): Kopicki's thin-surface assumption holds
+    /// only where the back was not seen, so that seeing the back changes the
+    /// plan. 0.1 (the hand's span), the default since 2026-12-21, widened
+    /// nbv's lead over random views on both evaluation seeds (README, "Where
+    /// we stand"); 0 keeps the assumption everywhere.
     pub back_reach: f32,
     /// After stage two, open each finger that penetrates Γ along its closure
     /// line to where it touches ([`Planner::settle_fingers`]) instead of
@@ -203,7 +205,7 @@ impl Default for PlannerConfig {
             approach_steps: crate::hand::trajectory::DEFAULT_APPROACH_STEPS,
             closure_steps: crate::hand::trajectory::DEFAULT_CLOSURE_STEPS,
             grid_cell: 0.015,
-            back_reach: 0.0,
+            back_reach: 0.1,
             settle_fingers: false,
             seat_hand: false,
             com_sigma: 0.02,
