@@ -150,9 +150,10 @@ pub struct PlannerConfig {
     /// How deep behind a surface point the back-of-surface test looks, m
     /// (see [`Planner::prepare`]): Kopicki's thin-surface assumption holds
     /// only where the back was not seen, so that seeing the back changes the
-    /// plan. 0.1 (the hand's span), the default since 2026-12-21, widened
-    /// nbv's lead over random views on both evaluation seeds (README, "Where
-    /// we stand"); 0 keeps the assumption everywhere.
+    /// plan (no finger inside a solid whose far side was seen). 0.1 (the
+    /// hand's span) is the default since 2026-12-21; over three evaluation
+    /// seeds it left nbv's lead over random views as it was (README, "Where
+    /// we stand"). 0 keeps the assumption everywhere.
     pub back_reach: f32,
     /// After stage two, open each finger that penetrates Γ along its closure
     /// line to where it touches ([`Planner::settle_fingers`]) instead of
