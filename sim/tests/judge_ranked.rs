@@ -36,7 +36,8 @@ fn every_ranked_candidate_gets_its_own_verdict() {
         r.verdicts.len()
     );
     // On two views of the can some candidates lift and some do not (measured
-    // 2026-12-21: 7 of 21 lift, the first at rank 4; with 300 kept, 25 of 82).
+    // 2026-12-21 with back_reach 0.1: 5 of 28 lift, the first at rank 0; with
+    // 300 kept, 24 of 89).
     assert!(r.count("success") > 0 && r.count("success") < r.verdicts.len());
     let first = r.first_success().unwrap();
     assert_eq!(r.verdicts[first], "success");
