@@ -284,9 +284,10 @@ fn by_cells(
                                 continue;
                             }
                             let (bx, by, bz) = (x as i64 + dx, y as i64 + dy, z as i64 + dz);
-                            if bx < 0 || by < 0 || bx >= nx as i64 || by >= ny as i64 {
+                            if bx < 0 || by < 0 {
                                 continue;
                             }
+                            // Empty past the grid's far faces.
                             let b = index.cell_entries(bx as u32, by as u32, bz as u32);
                             let Some(bf) = b.first() else {
                                 continue;

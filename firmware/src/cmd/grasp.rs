@@ -192,7 +192,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             .with_context(|| format!("writing {}", path.display()))?;
     }
     if args.json {
-        let summary = serde_json::json!({
+        let mut summary = serde_json::json!({
             "scene": scene.name,
             "views": views,
             "cloud_points": cloud.len(),
@@ -205,23 +205,19 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             "verdict": verdict,
             "reason": reason,
         });
-        let summary = match (&ranked, summary) {
-            (Some(r), serde_json::Value::Object(mut m)) => {
-                m.insert(
-                    "judged".into(),
-                    serde_json::json!({
-                        "success": r.count("success"),
-                        "slip": r.count("slip"),
-                        "collision": r.count("collision"),
-                        "no_contact": r.count("no_contact"),
-                        "first_success_rank": r.first_success(),
-                        "top10_success": r.success_in_top(10),
-                    }),
-                );
-                serde_json::Value::Object(m)
-            }
-            (_, s) => s,
-        };
+        if let (Some(r), Some(m)) = (&ranked, summary.as_object_mut()) {
+            m.insert(
+                "judged".into(),
+                serde_json::json!({
+                    "success": r.count("success"),
+                    "slip": r.count("slip"),
+                    "collision": r.count("collision"),
+                    "no_contact": r.count("no_contact"),
+                    "first_success_rank": r.first_success(),
+                    "top10_success": r.success_in_top(10),
+                }),
+            );
+        }
         outln!("{summary}");
     }
     Ok(())
