@@ -131,24 +131,33 @@ pub fn demo_setup(t: GraspType) -> DemoSetup {
         GraspType::Pinch => {
             // From above: fingers point down (hand y = −z), the pinch axis (hand
             // x) along world x, fingers spread along world y. Thumb pad on the
-            // box's +x face, index and middle on its −x face, near the top.
-            // Ring and little stay curled out of the way.
+            // box's +x face, index and middle on its −x face, at mid-height
+            // and at the thumb's height: pads offset in height would make a
+            // couple that friction across the 30 mm box cannot balance (the
+            // judge lets the box twist out). Ring and little stay curled out
+            // of the way.
             let pre = HandConfig::new([
-                [0.2, 0.55, 0.05],
+                [0.2, 0.2, 0.05],
                 [0.0, 0.0, 0.0],
                 [0.0, 0.0, 0.0],
                 [0.0, 1.4835, 1.1345],
                 [0.0, 1.4835, 1.1345],
             ]);
             let target = HandConfig::new([
-                [0.2, 1.2, 0.3],
+                [0.2, 1.0, 0.3],
                 [0.0, 0.35, 0.25],
                 [0.0, 0.35, 0.25],
                 [0.0, 1.4835, 1.1345],
                 [0.0, 1.4835, 1.1345],
             ]);
+            // The hand pitched 30° about world y (thumb side down) about a
+            // point over the box, so the thumb, shorter than the fingers,
+            // meets the box at their height.
+            let tilt = Rot3::from_axis_angle(&Vec3::y_axis(), 30f32.to_radians());
+            let pivot = Vec3::new(0.0, 0.0, 0.06);
+            let origin = pivot + tilt * (Vec3::new(-0.08, 0.023, 0.22) - pivot);
             DemoSetup {
-                world_from_hand: hand_pose(Vec3::x(), -Vec3::z(), Vec3::new(-0.04, 0.023, 0.24)),
+                world_from_hand: hand_pose(tilt * Vec3::x(), tilt * -Vec3::z(), origin),
                 pre_grasp: pre,
                 target,
                 approach: Vec3::y(),

@@ -12,7 +12,9 @@
 //!    the true mesh (or the table); the touch is found by bisection.
 //! 3. **Lift.** Every link (and the palm) within a small tolerance of the mesh
 //!    gives a point contact with Coulomb friction μ (0.5), its cone linearised
-//!    with 8 edges. The grasp lifts when the contacts can balance the object's
+//!    with 8 edges, pushing along the surface's normal there (a box corner
+//!    resting on a face pushes along the face's normal, not along the
+//!    corner's own faces). The grasp lifts when the contacts can balance the object's
 //!    weight, −mg through the centre of mass, with every normal force at most
 //!    the fingertip force (10 N) — checked as a linear program, for gravity
 //!    scaled by a lift margin and tilted by a few degrees each way (the object
@@ -171,6 +173,33 @@ pub struct Judge {
     pub hand: HandModel,
     /// Parameters.
     pub cfg: JudgeConfig,
+}
+
+/// Below this gap between a box sample and the mesh, m, the contact normal is
+/// the mesh's own (the gap's direction is lost in rounding).
+const NORMAL_FROM_GAP: f32 = 2e-4;
+
+/// How far a touching sample is moved into its box to read the surface's
+/// normal, m.
+const NORMAL_PROBE: f32 = 1e-3;
+
+/// The direction a box pushes the object at a sample `p` that touches it:
+/// from a probe point [`NORMAL_PROBE`] inside the box (towards its `center`)
+/// to the probe's nearest point of the object. Only the surface's shape
+/// decides it, not which of the box's faces the sample is on. `None` when the
+/// probe is itself on the surface (a box thinner than the probe).
+fn push_normal(world: &JudgeWorld<'_>, inv: &Pose, p: &Vec3, center: &Vec3) -> Option<Vec3> {
+    let back = center - p;
+    let len = back.norm();
+    if !(len > 1e-6) {
+        return None;
+    }
+    let probe = p + back * (NORMAL_PROBE.min(len) / len);
+    let local = inv * Point3::from(probe);
+    let q = world.world_from_object * world.object.project_local_point(&local, false).point;
+    let d = q.coords - probe;
+    let dist = d.norm();
+    (dist > NORMAL_FROM_GAP).then(|| d / dist)
 }
 
 fn obb_iso(b: &Obb) -> (parry3d::math::Isometry<f32>, Cuboid) {
@@ -420,8 +449,11 @@ impl Judge {
     /// Contact points after the closure: each box's surface is sampled on a
     /// 3 × 3 grid per face, and every sample within the contact tolerance of the
     /// object becomes a point contact whose normal points from the hand to the
-    /// object. A pad lying flat on a face thus gives a patch of contacts, which
-    /// (unlike a single point) resists torsion, as a real finger pad does.
+    /// object: along the gap to the nearest surface point, or, for a sample on
+    /// the surface (the closure stops boxes touching), from a probe inside the
+    /// box to the surface (1 mm in). A pad lying flat on a face thus
+    /// gives a patch of contacts, which (unlike a single point) resists
+    /// torsion, as a real finger pad does.
     pub fn contacts(
         &self,
         world: &JudgeWorld<'_>,
@@ -463,7 +495,19 @@ impl Judge {
                             let mut face_n = Vec3::zeros();
                             face_n[axis] = sign;
                             let outward = b.axes * face_n;
-                            let n = if dist > 1e-5 { d / dist } else { outward };
+                            let n = if dist > NORMAL_FROM_GAP {
+                                d / dist
+                            } else {
+                                // Touching: the gap's direction is noise, so
+                                // the push is along the surface's own normal
+                                // (into the object). The closure stops a
+                                // box's corner on the surface, and the box's
+                                // face normal there would be any of three.
+                                match push_normal(world, &inv, &p, &b.center) {
+                                    Some(n) => n,
+                                    None => outward,
+                                }
+                            };
                             // A contact pushes out of the hand's face.
                             if n.dot(&outward) < 0.0 {
                                 continue;
@@ -701,7 +745,7 @@ mod tests {
     use super::*;
     use crate::demo::{demo_setup, record, training_object};
     use gazegrasp_core::grasp::GraspType;
-    use gazegrasp_core::hand::{Phalanx, Waypoint};
+    use gazegrasp_core::hand::Waypoint;
     use parry3d::shape::Ball;
 
     fn demo_trajectory(t: GraspType) -> Trajectory {
@@ -734,11 +778,12 @@ mod tests {
 
     #[test]
     fn collision_on_the_approach_is_reported_with_link_and_waypoint() {
-        // The pinch trajectory against a box 8 cm thick instead of 3: a finger
-        // lands on its top on the way down.
+        // The pinch trajectory against a box 8 cm thick instead of 3: the
+        // thumb, coming down on the thumb side, lands on its top on the way.
         let mut obj = training_object(GraspType::Pinch);
         obj.shape = parry3d::shape::SharedShape::new(Cuboid::new(Vec3::new(0.04, 0.025, 0.04)));
-        let j = Judge::default().judge(&demo_trajectory(GraspType::Pinch), &obj.world(), &[]);
+        let traj = demo_trajectory(GraspType::Pinch);
+        let j = Judge::default().judge(&traj, &obj.world(), &[]);
         match j.verdict {
             Verdict::Collision {
                 link,
@@ -747,8 +792,25 @@ mod tests {
             } => {
                 assert_eq!(with, Obstacle::Object);
                 assert!(waypoint > 0 && waypoint <= 8, "{waypoint}");
-                let (_, ph) = link.finger_phalanx().unwrap();
-                assert_eq!(ph, Phalanx::Distal, "{}", link.name());
+                let (finger, _) = link.finger_phalanx().unwrap();
+                assert_eq!(
+                    finger,
+                    gazegrasp_core::hand::Finger::Thumb,
+                    "{}",
+                    link.name()
+                );
+                // The named link is in the box at that waypoint, and the hand
+                // was clear of it at the waypoint before.
+                let judge = Judge::default();
+                let w = obj.world();
+                let at = |i: usize| traj.sample(i as f32).unwrap();
+                let s = at(waypoint);
+                let b = judge.hand.collision_boxes(&s.world_from_hand, &s.config);
+                let bi = LINK_BOXES.iter().position(|lb| lb.link == link).unwrap();
+                assert!(judge.touches_object(&w, &b[bi]));
+                let p = at(waypoint - 1);
+                let before = judge.hand.collision_boxes(&p.world_from_hand, &p.config);
+                assert!(!before.iter().any(|b| judge.touches_object(&w, b)));
             }
             other => panic!("expected a collision, got {other:?}: {}", j.reason),
         }
@@ -821,6 +883,46 @@ mod tests {
             ..sphere_world(&ball)
         };
         assert!(!judge.quality(&heavy, &anti).lifts);
+    }
+
+    #[test]
+    fn a_corner_touching_a_face_pushes_along_the_face_normal() {
+        // A tilted hand over a slab whose top is raised to the lowest corner
+        // of all the hand's boxes: that corner alone touches, and it pushes
+        // straight down, whichever of its three box faces the samples are on.
+        let judge = Judge::default();
+        let rot = nalgebra::UnitQuaternion::from_euler_angles(0.4, -0.3, 0.7);
+        let pose = Pose::from_parts(Point3::new(0.0, 0.0, 0.3).into(), rot);
+        let cfg = HandConfig::new([[0.1, 0.4, 0.3]; 5]);
+        let boxes = judge.hand.collision_boxes(&pose, &cfg);
+        let low = boxes
+            .iter()
+            .flat_map(|b| b.corners())
+            .min_by(|a, b| a.z.total_cmp(&b.z))
+            .unwrap();
+        let slab = Cuboid::new(Vec3::new(0.5, 0.5, 0.05));
+        let world = JudgeWorld {
+            object: &slab,
+            world_from_object: Pose::translation(low.x, low.y, low.z - 0.05),
+            mass: 0.1,
+            com: Point3::new(low.x, low.y, low.z - 0.05),
+            table_z: None,
+        };
+        let cs = judge.contacts(&world, &pose, &cfg);
+        assert!(!cs.is_empty(), "the lowest corner touches");
+        for c in &cs {
+            assert!(
+                (c.point - low).norm() < 2e-3,
+                "{:?} is not the corner",
+                c.point
+            );
+            assert!(
+                c.normal.dot(&-Vec3::z()) > 0.999,
+                "{}: pushes along {:?}",
+                c.link.name(),
+                c.normal
+            );
+        }
     }
 
     #[test]

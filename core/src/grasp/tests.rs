@@ -610,13 +610,22 @@ fn a_hand_driven_into_the_cloud_is_seated_on_it_as_it_would_reach_it() {
     let margin = planner.cfg.collision_margin;
     let max = planner.cfg.max_penetrations as usize;
     // The demonstrated grasp (from above) pushed 70 mm on along its approach,
-    // into the box (the open hand first meets it between 50 and 60 mm).
+    // into the box. Where the open hand first meets it, found by stepping
+    // along the approach a millimetre at a time:
     let approach = demo.rotation * m.approach;
     let q = d.header.grasp;
     let mut deep = demo;
     deep.translation.vector += approach * 0.07;
     let open = planner::pre_grasp_for(&m.pre_grasp, &q);
     assert!(points_in(&cloud, &hand.collision_boxes(&deep, &open), margin) > 20);
+    let meets = (0..=70)
+        .map(|mm| mm as f32 * 1e-3)
+        .find(|t| {
+            let mut at = demo;
+            at.translation.vector += approach * *t;
+            points_in(&cloud, &hand.collision_boxes(&at, &open), margin) > max
+        })
+        .unwrap();
     let (seated, sq) = planner.seat_hand(&m, &ws, &cloud, &deep, &q).unwrap();
     // Backed off along the approach only, to where the open hand meets the
     // box, and no further than it had to: 1 mm less and the open hand is in.
@@ -624,20 +633,26 @@ fn a_hand_driven_into_the_cloud_is_seated_on_it_as_it_would_reach_it() {
     let back = deep.translation.vector - seated.translation.vector;
     let s = back.dot(&approach);
     assert!((back - approach * s).norm() < 1e-5, "{back:?}");
-    assert!(s > 0.01 && s < 0.025, "backed off {s} m");
+    assert!(
+        (s - (0.07 - meets)).abs() < 1.5e-3,
+        "backed off {s} m; the open hand meets the box {meets} m on"
+    );
     assert!(points_in(&cloud, &hand.collision_boxes(&seated, &open), margin) <= max);
     let mut short = seated;
     short.translation.vector += approach * 0.001;
     assert!(points_in(&cloud, &hand.collision_boxes(&short, &open), margin) > max);
     // Every finger closed from open until it touches, and no further: its own
-    // boxes hold no point, and the involved ones that stopped short of the
-    // planned configuration would go in a little further on.
+    // boxes hold no point (a finger already touching when open stays open,
+    // within the hand's allowance), and the involved ones that stopped short
+    // of the planned configuration would go in a little further on.
     for f in crate::hand::Finger::ALL {
         let fi = f.index();
-        assert_eq!(
-            points_in(&cloud, &hand.finger_boxes(&seated, &sq, f), margin),
-            0
-        );
+        let inside = points_in(&cloud, &hand.finger_boxes(&seated, &sq, f), margin);
+        if sq.q[fi] == open.q[fi] {
+            assert!(inside <= max, "finger {fi}: {inside} points, open");
+        } else {
+            assert_eq!(inside, 0, "finger {fi}: {:?}", sq.q[fi]);
+        }
         let involved = (0..3).any(|k| m.involved[1 + 3 * fi + k]);
         if involved && sq.q[fi] != q.q[fi] {
             let mut further = sq;
