@@ -188,6 +188,9 @@ pub struct ActiveVision<'s, const K: usize = 96, const C: usize = 24> {
     index_entries: &'s mut [IndexEntry],
     surface: &'s mut [SurfacePoint],
     surface_len: usize,
+    /// Γ has changed since `surface` was computed (frames integrated
+    /// without a plan); the next reader recomputes it.
+    surface_stale: bool,
     cluster_labels: &'s mut [u32],
     cluster_queue: &'s mut [u32],
     planner: Planner,
@@ -277,6 +280,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             index_entries: storage.index_entries,
             surface: storage.surface,
             surface_len: 0,
+            surface_stale: false,
             cluster_labels: storage.cluster_labels,
             cluster_queue: storage.cluster_queue,
             planner,
@@ -318,9 +322,21 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         &self.cloud
     }
 
-    /// Γ with surface features, as the planner sees it.
+    /// Γ with surface features, as the planner last saw it. Frames
+    /// integrated without a plan leave it behind Γ until something needs it
+    /// (a plan, the object-gain utility) or [`Self::refresh_surface`].
     pub fn surface(&self) -> &[SurfacePoint] {
         &self.surface[..self.surface_len]
+    }
+
+    /// Brings [`Self::surface`] up to date with Γ. False when the features
+    /// could not be computed (Γ then has no surface to plan on).
+    pub fn refresh_surface(&mut self) -> bool {
+        if !self.surface_stale {
+            return true;
+        }
+        self.surface_stale = false;
+        self.update_surface()
     }
 
     /// The table plane of the last segmented frame.
@@ -408,9 +424,15 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
                 map_degraded = integrator.integrate(&mut octree, frame, &scan_cfg).is_err();
             },
             &mut || {
-                surface_degraded = !self.update_surface();
+                // The features are a function of Γ alone, so they wait for
+                // the next reader when this frame does not plan (Safety's
+                // frames): computing them later gives the same surface.
                 if let Some(r) = planner_rng.as_deref_mut() {
+                    surface_degraded = !self.update_surface();
+                    self.surface_stale = false;
                     planned = self.find_grasp(r);
+                } else {
+                    self.surface_stale = true;
                 }
             },
         );
@@ -704,6 +726,9 @@ impl<const K: usize, const C: usize> ActiveVision<'_, K, C> {
             *slot = r.take()?;
         }
         self.surface_len = n;
+        // Recomputed from the restored Γ when next needed: the same surface
+        // the saved run has or would compute.
+        self.surface_stale = true;
         self.table = r.take()?;
         self.eyes = r.take()?;
         if r.take_len(self.grasps.len())? != self.grasps.len() {
@@ -747,6 +772,9 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
     }
 
     fn find_grasp(&mut self, rng: &mut Prng) -> Result<Option<GraspReport>, BackendError> {
+        if !self.refresh_surface() {
+            log::warn!("surface features of Γ could not be computed; no surface to plan on");
+        }
         let cloud = &self.surface[..self.surface_len];
         if cloud.is_empty() {
             return Ok(None);
@@ -850,6 +878,7 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
                 Ok(())
             }
             Utility::ObjectGain => {
+                self.refresh_surface();
                 let Some(region) = self.object_region() else {
                     // No object seen yet: nothing to gain on.
                     for v in candidates.iter() {
@@ -971,6 +1000,7 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         self.octree.clear();
         self.cloud.clear();
         self.surface_len = 0;
+        self.surface_stale = false;
         self.table = None;
         self.eyes.clear();
         for g in self.grasps.iter_mut() {

@@ -94,3 +94,69 @@ fn a_frame_planned_beside_the_map_update_gives_what_the_calls_in_turn_give() {
         assert_eq!(got.2, want.2, "{name}: object gains");
     }
 }
+
+/// Mug1's views 0, 5 and 20, each integrated without a plan (as Safety's
+/// frames are), then one plan; `eager` plans after every frame instead, so
+/// the features of Γ are computed at each. The surface and the last plan.
+fn lazy_surface(models: &[Model], eager: bool) -> (Vec<[u32; 3]>, PlannedFrame) {
+    let scene = load_scene("mug1").unwrap();
+    let mut storage = HostStorage::new(&Capacities::default(), 640 * 480);
+    let mut backend = ActiveVision::new(
+        ActiveConfig::standard(),
+        ViewSet::standard(),
+        models,
+        Planner::new(PlannerConfig::default()),
+        storage.lend(),
+    )
+    .unwrap();
+    let mut rng = Prng::new(7);
+    let mut last = None;
+    for v in [0u8, 5, 20] {
+        let f = capture_view(&scene, v as usize, 7, true).unwrap();
+        let f = f.frame().unwrap();
+        last = Some(if eager {
+            // A fresh planner stream each time: only the last plan is compared.
+            backend
+                .integrate_and_plan(v, &f, &mut rng, &mut Prng::new(8))
+                .unwrap()
+        } else {
+            let r = backend.integrate(v, &f, &mut rng).unwrap();
+            (r, Ok(None))
+        });
+    }
+    let (report, eager_plan) = last.unwrap();
+    let plan = if eager {
+        eager_plan
+    } else {
+        backend.find_grasp(&mut Prng::new(8))
+    };
+    let surface = backend
+        .surface()
+        .iter()
+        .map(|s| [s.p.x.to_bits(), s.n.y.to_bits(), s.k1.to_bits()])
+        .collect();
+    (surface, (report, plan))
+}
+
+#[test]
+fn frames_without_a_plan_leave_the_features_to_the_next_plan_which_sees_all_of_gamma() {
+    let models = learn_models(&GraspType::ALL).unwrap();
+    let (want_surface, want) = lazy_surface(&models, true);
+    let (got_surface, got) = lazy_surface(&models, false);
+    assert!(matches!(want.1, Ok(Some(_))), "the eager run plans a grasp");
+    assert!(
+        want_surface.len() > 1000,
+        "{} surface points",
+        want_surface.len()
+    );
+    assert_eq!(
+        got_surface, want_surface,
+        "the surface of Γ after three views"
+    );
+    assert_eq!(got.0, want.0, "the last frame's report");
+    // The eager run holds its earlier plans too, so only the slot differs.
+    let plan = |p: &PlannedFrame| {
+        p.1.map(|g| g.map(|g| (g.score.to_bits(), g.contacts, g.candidates)))
+    };
+    assert_eq!(plan(&got), plan(&want), "the plan on it");
+}

@@ -102,6 +102,11 @@ pub fn run(a: &BenchNbvArgs) -> Result<()> {
         visited.insert(v);
     }
     let all = ViewMask::first(backend.view_count());
+    // Frames integrated without a plan leave Γ's features for their next
+    // reader; compute them here so the decision timed below is the decision.
+    if !backend.refresh_surface() {
+        return Err(anyhow!("surface features of Γ could not be computed"));
+    }
     if log::log_enabled!(log::Level::Debug) {
         let pts = backend.surface();
         let far: Vec<_> = pts
