@@ -14,11 +14,11 @@
 //!    gives a point contact with Coulomb friction μ (0.5), its cone linearised
 //!    with 8 edges, pushing along the surface's normal there (a box corner
 //!    resting on a face pushes along the face's normal, not along the
-//!    corner's own faces). The grasp lifts when the contacts can balance the object's
-//!    weight, −mg through the centre of mass, with every normal force at most
-//!    the fingertip force (10 N) — checked as a linear program, for gravity
-//!    scaled by a lift margin and tilted by a few degrees each way (the object
-//!    accelerates and the hand tilts while lifting). Force closure (the origin
+//!    corner's own faces). The grasp lifts when the contacts can balance the
+//!    object's weight, −mg through the centre of mass, with every normal force
+//!    at most the fingertip force (10 N) — checked as a linear program, for
+//!    gravity scaled by a lift margin and tilted by a few degrees each way (the
+//!    object accelerates and the hand tilts while lifting). Force closure (the origin
 //!    strictly inside the convex hull of the primitive wrenches, also an LP) and
 //!    an estimate of the Ferrari–Canny ε (the minimum of the hull's support
 //!    function over a fixed set of directions; an upper bound of the true ε)

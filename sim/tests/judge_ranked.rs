@@ -36,8 +36,8 @@ fn every_ranked_candidate_gets_its_own_verdict() {
         r.verdicts.len()
     );
     // On two views of the can some candidates lift and some do not (measured
-    // 2026-12-21 with back_reach 0.1: 5 of 28 lift, the first at rank 0; with
-    // 300 kept, 24 of 89).
+    // 2026-12-22, since the judge's contact normals were fixed: 2 of 30 lift,
+    // the first at rank 22; with the earlier judge 5 of 28, the first at 0).
     assert!(r.count("success") > 0 && r.count("success") < r.verdicts.len());
     let first = r.first_success().unwrap();
     assert_eq!(r.verdicts[first], "success");
