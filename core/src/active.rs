@@ -364,12 +364,15 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         self.degraded_frames
     }
 
-    /// Integrates a frame (Γ, then Λ beside the features of Γ) and, with
-    /// `planner_rng`, plans on the new Γ beside Λ's update: the map is
-    /// neither read nor written by the features or the plan, so the two run
-    /// through [`Fork::join`] (at once where the host has threads) with the
-    /// result of running them in turn. Without `planner_rng` the plan's
-    /// outcome is `Ok(None)`. `Err` only before anything changed.
+    /// Integrates a frame (Γ, then Λ) and, with `planner_rng`, computes the
+    /// features of Γ and plans on them beside Λ's update: the map is neither
+    /// read nor written by the features or the plan, so the two run through
+    /// [`Fork::join`] (at once where the host has threads) with the result
+    /// of running them in turn. Without `planner_rng` the plan's outcome is
+    /// `Ok(None)` and the features wait for their next reader (a frame is
+    /// then marked degraded for its stores only; a later failure of the
+    /// features is logged where they are computed). `Err` only before
+    /// anything changed.
     fn integrate_frame(
         &mut self,
         v: ViewId,
@@ -878,7 +881,9 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
                 Ok(())
             }
             Utility::ObjectGain => {
-                self.refresh_surface();
+                if !self.refresh_surface() {
+                    log::warn!("surface features of Γ could not be computed; no object region");
+                }
                 let Some(region) = self.object_region() else {
                     // No object seen yet: nothing to gain on.
                     for v in candidates.iter() {
