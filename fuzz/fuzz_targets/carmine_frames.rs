@@ -24,9 +24,12 @@
 //!
 //! End packets are cut too: the assembler stages them like the others and
 //! settles the frame at the next header. At the end of the stream the
-//! last end packet has no successor to vouch for it; a cut packet whose
-//! declared length reaches exactly the end of the stream is the one case
-//! left undetectable, and also outside the content oracles.
+//! last end packet has no successor to vouch for it, only the parser's word
+//! that every byte after it parsed as whole packets (bytes skipped to find
+//! a foreign packet void it); a cut packet whose declared length reaches
+//! exactly the end of the stream, or exactly the start of a later packet
+//! with no depth packet after it, is the case left undetectable, and also
+//! outside the content oracles.
 #![no_main]
 
 use gazegrasp_hal::carmine::encode::{encode_shifts, write_frame_packets};
@@ -232,13 +235,25 @@ fuzz_target!(|inp: Input| {
             });
     let stream: Vec<u8> = segs.iter().flat_map(|s| s.bytes.iter().copied()).collect();
     // A cut packet whose declared length ends exactly at the end of the
-    // stream: nothing after it can expose the cut.
+    // stream, or exactly where a later packet starts with no depth packet
+    // from there on: nothing after it can expose the cut (foreign packets
+    // parse cleanly from there, and no depth header comes to show the gap).
+    let mut starts = Vec::with_capacity(segs.len());
     let mut offset = 0;
+    for s in &segs {
+        starts.push(offset);
+        offset += s.bytes.len();
+    }
     let strict = strict
-        && segs.iter().all(|s| {
-            let start = offset;
-            offset += s.bytes.len();
-            !(s.cut && s.depth.is_some() && start + s.declared == stream.len())
+        && segs.iter().zip(&starts).all(|(s, &start)| {
+            let end = start + s.declared;
+            let undetectable = end == stream.len()
+                || starts.contains(&end)
+                    && segs
+                        .iter()
+                        .zip(&starts)
+                        .all(|(t, &o)| o < end || t.depth.is_none());
+            !(s.cut && s.depth.is_some() && undetectable)
         });
 
     let mut parser = PacketParser::new((STAGE + HEADER_LEN) as u16);

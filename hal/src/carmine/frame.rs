@@ -508,6 +508,45 @@ mod tests {
         assert_eq!(got[0].pixels_decoded, 6, "everything before the end packet");
     }
 
+    #[test]
+    fn a_cut_last_end_packet_is_not_vouched_for_by_foreign_packets_after_a_skip() {
+        // Found by fuzzing: the last frame's end packet loses 4 bytes and
+        // swallows the first 4 of the next start packet's header; the
+        // parser skips the rest of that packet to a foreign packet, and the
+        // stream ends. The foreign packet ended cleanly, but the bytes
+        // skipped before it show the end packet's length did not end at a
+        // header: its data must not be decoded.
+        use super::super::packet::PacketHeader;
+        let format = DepthFormat::Uncompressed16;
+        let n = 8;
+        let (two, a_len, _) = two_frames();
+        let mut wire: heapless::Vec<u8, 256> = heapless::Vec::new();
+        wire.extend_from_slice(&two[..a_len - 4]).unwrap();
+        wire.extend_from_slice(&two[a_len..a_len + HEADER_LEN + 6])
+            .unwrap();
+        let foreign = PacketHeader {
+            kind: 0x8100,
+            packet_id: 3,
+            payload_len: 3,
+            timestamp: 7,
+        };
+        wire.extend_from_slice(&foreign.encode()).unwrap();
+        wire.extend_from_slice(&[1, 2, 3]).unwrap();
+        let got = frames(&wire, n, format);
+        assert_eq!(got.len(), 1, "{got:?}");
+        assert!(!got[0].complete, "{got:?}");
+        assert_eq!(got[0].pixels_decoded, 6, "everything before the end packet");
+        // With the foreign packet right after the end packet, nothing
+        // skipped, the end packet is taken at the end of the stream.
+        let mut clean: heapless::Vec<u8, 256> = heapless::Vec::new();
+        clean.extend_from_slice(&two[..a_len]).unwrap();
+        clean.extend_from_slice(&foreign.encode()).unwrap();
+        clean.extend_from_slice(&[1, 2, 3]).unwrap();
+        let got = frames(&clean, n, format);
+        assert_eq!(got.len(), 1, "{got:?}");
+        assert!(got[0].complete && got[0].pixels_decoded == n, "{got:?}");
+    }
+
     fn vals(n: usize) -> heapless::Vec<u16, 32> {
         (0..n as u16).map(|i| 300 + 11 * i).collect()
     }

@@ -145,6 +145,11 @@ pub struct PacketParser {
     max_packet: u16,
     /// No byte skipped, no header rejected since the last packet ended.
     clean: bool,
+    /// No byte skipped, no header rejected since the last depth packet
+    /// ended: every byte after it was parsed as whole packets.
+    vouched: bool,
+    /// The packet being parsed is a depth packet.
+    in_depth: bool,
     stats: ParserStats,
 }
 
@@ -157,6 +162,8 @@ impl PacketParser {
             header: [0; HEADER_LEN],
             max_packet,
             clean: true,
+            vouched: true,
+            in_depth: false,
             stats: ParserStats {
                 packets: 0,
                 bad_headers: 0,
@@ -174,14 +181,34 @@ impl PacketParser {
     pub fn reset(&mut self) {
         self.state = ParseState::Magic(false);
         self.clean = true;
+        self.vouched = true;
+        self.in_depth = false;
     }
 
-    /// True when the bytes fed so far end exactly where a packet ended: no
-    /// partial header or payload, and nothing skipped after it. What the
-    /// frame assembler needs to trust a last end packet at the end of a
-    /// stream ([`super::frame::FrameAssembler::end_of_stream`]).
+    /// True when the bytes fed so far end exactly where a packet ended (no
+    /// partial header or payload) and every byte since the last depth packet
+    /// ended was parsed as whole packets: nothing skipped, no header
+    /// rejected. Foreign packets after the last depth packet vouch for the
+    /// bytes they cover; bytes skipped to find them mean its declared length
+    /// did not end at a header, as when a transfer cut short made it
+    /// swallow its successor's header. What the frame assembler needs to
+    /// trust a last end packet at the end of a stream
+    /// ([`super::frame::FrameAssembler::end_of_stream`]).
     pub fn at_packet_boundary(&self) -> bool {
-        self.clean && self.state == ParseState::Magic(false)
+        self.clean && self.vouched && self.state == ParseState::Magic(false)
+    }
+
+    /// A packet's payload is complete.
+    fn packet_done(&mut self) {
+        self.state = ParseState::Magic(false);
+        self.clean = true;
+        self.vouched |= self.in_depth;
+    }
+
+    /// Bytes were skipped or a header rejected.
+    fn lost_sync(&mut self) {
+        self.clean = false;
+        self.vouched = false;
     }
 
     /// Feeds bytes; returns how many were consumed (all of them unless the
@@ -199,14 +226,18 @@ impl PacketParser {
                         self.header[1] = m1;
                         self.state = ParseState::Header(2);
                     } else {
+                        // Inside a header now, or skipping: not at a
+                        // boundary either way.
+                        self.clean = false;
                         if seen_first {
                             self.stats.skipped_bytes += 1;
+                            self.lost_sync();
                         }
-                        self.clean = false;
                         if b == m0 {
                             self.state = ParseState::Magic(true);
                         } else {
                             self.stats.skipped_bytes += 1;
+                            self.lost_sync();
                             self.state = ParseState::Magic(false);
                         }
                     }
@@ -223,10 +254,10 @@ impl PacketParser {
                     match PacketHeader::parse(&self.header, self.max_packet) {
                         Ok(h) => {
                             self.stats.packets += 1;
+                            self.in_depth = h.is_depth();
                             handler.packet_start(&h);
                             if h.payload_len == 0 {
-                                self.state = ParseState::Magic(false);
-                                self.clean = true;
+                                self.packet_done();
                                 if handler.packet_end() {
                                     return i;
                                 }
@@ -236,7 +267,7 @@ impl PacketParser {
                         }
                         Err(_) => {
                             self.stats.bad_headers += 1;
-                            self.clean = false;
+                            self.lost_sync();
                             self.state = ParseState::Magic(false);
                         }
                     }
@@ -246,8 +277,7 @@ impl PacketParser {
                     handler.packet_data(&bytes[i..i + take]);
                     i += take;
                     if take == left {
-                        self.state = ParseState::Magic(false);
-                        self.clean = true;
+                        self.packet_done();
                         if handler.packet_end() {
                             return i;
                         }
