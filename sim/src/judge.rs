@@ -195,11 +195,16 @@ fn push_normal(world: &JudgeWorld<'_>, inv: &Pose, p: &Vec3, center: &Vec3) -> O
         return None;
     }
     let probe = p + back * (NORMAL_PROBE.min(len) / len);
-    let local = inv * Point3::from(probe);
-    let q = world.world_from_object * world.object.project_local_point(&local, false).point;
-    let d = q.coords - probe;
+    let d = nearest_surface_point(world, inv, &probe) - probe;
     let dist = d.norm();
     (dist > NORMAL_FROM_GAP).then(|| d / dist)
+}
+
+/// The object's surface point nearest world point `p` (`inv` =
+/// object_from_world).
+fn nearest_surface_point(world: &JudgeWorld<'_>, inv: &Pose, p: &Vec3) -> Vec3 {
+    let local = inv * Point3::from(*p);
+    (world.world_from_object * world.object.project_local_point(&local, false).point).coords
 }
 
 fn obb_iso(b: &Obb) -> (parry3d::math::Isometry<f32>, Cuboid) {
@@ -484,10 +489,8 @@ impl Judge {
                             l[u] = (i as f32 - 1.0) * b.half[u];
                             l[v] = (j as f32 - 1.0) * b.half[v];
                             let p = b.center + b.axes * l;
-                            let local = inv * Point3::from(p);
-                            let proj = world.object.project_local_point(&local, false);
-                            let q = world.world_from_object * proj.point;
-                            let d = q.coords - p;
+                            let q = nearest_surface_point(world, &inv, &p);
+                            let d = q - p;
                             let dist = d.norm();
                             if dist > tol {
                                 continue;
@@ -514,7 +517,7 @@ impl Judge {
                             }
                             out.push(JudgeContact {
                                 link,
-                                point: q.coords,
+                                point: q,
                                 normal: n,
                             });
                         }
