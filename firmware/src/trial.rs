@@ -326,7 +326,7 @@ impl TrialSetup {
     /// ≥ 0), `seat_hand=on|off`, `settle_fingers=on|off`,
     /// `touch_fingers=on|off`, `stage1_steps=N`,
     /// `stage2_steps=N` (0 … 10 000), `stage2_fill=N` (0 … 10⁶),
-    /// `hold_mass=KG` (0 … 100), `query_samples=N` (1 …
+    /// `hold_mass=KG` (0 … 100), `hold_touch=M`, `query_samples=N` (1 …
     /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them) and
     /// `every_type=on|off` (plan every grasp type and keep the best-scoring
     /// grasp: [`ActiveConfig::every_grasp_type`]). Nothing is changed when any
@@ -383,6 +383,7 @@ impl TrialSetup {
                     }
                     planner.hold_mass = v;
                 }
+                "hold_touch" => planner.hold_touch = metres()?,
                 "query_samples" => {
                     let n = count(MAX_QUERY_SAMPLES)?;
                     if n == 0 {
@@ -393,7 +394,7 @@ impl TrialSetup {
                 }
                 "every_type" => every_type = on_off()?,
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, query_samples, every_type)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, query_samples, every_type)"
                 ),
             }
         }
@@ -1243,10 +1244,11 @@ mod tests {
         assert_eq!(s.planner.stage1_steps, 12);
         assert_eq!(s.planner.query_samples, 8192);
         assert_eq!(s.capacities.query_per_link, 8192);
-        s.apply_planner_options("stage2_fill=900,hold_mass=0.3")
+        s.apply_planner_options("stage2_fill=900,hold_mass=0.3,hold_touch=0.005")
             .unwrap();
         assert_eq!(s.planner.stage2_fill, 900);
         assert_eq!(s.planner.hold_mass, 0.3);
+        assert_eq!(s.planner.hold_touch, 0.005);
         assert!(!s.active.every_grasp_type);
         s.apply_planner_options("every_type=on").unwrap();
         assert!(s.active.every_grasp_type);
@@ -1271,6 +1273,7 @@ mod tests {
             "hold_mass=-0.1",
             "hold_mass=nan",
             "hold_mass=1000",
+            "hold_touch=-0.001",
             "stage2_fill=-1",
             "every_type=both",
             "bogus=1",

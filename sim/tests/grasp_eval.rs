@@ -28,16 +28,25 @@ fn evaluate(name: &str) -> (String, String, usize, usize) {
     }
 }
 
+/// Objects (of the 14) on whose full cloud the planner's top-ranked grasp
+/// must lift: the floor of what was measured (see the README's Ranking
+/// headroom; `gazegrasp grasp --scene S --views all --judge-all` per object).
+const TOP_LIFTS_FLOOR: usize = 7;
+
 #[test]
-#[ignore = "slow: 14 objects x 34 views; run with --release -- --ignored --nocapture"]
-fn full_cloud_table() {
-    let mut ok = 0;
+fn full_clouds_top_ranked_grasp_lifts_at_least_the_measured_floor() {
+    let mut ok = Vec::new();
     for o in BUILTIN_OBJECTS.iter() {
         let (v, r, n, c) = evaluate(o.name);
         println!("| {} | {} | {} | {} | {} |", o.name, n, c, v, r);
         if v == Verdict::Success.name() {
-            ok += 1;
+            ok.push(o.name);
         }
     }
-    println!("success {ok}/14");
+    println!("success {}/14: {ok:?}", ok.len());
+    assert!(
+        ok.len() >= TOP_LIFTS_FLOOR,
+        "the top-ranked grasp lifts on {} of 14 objects ({ok:?}), below the floor of {TOP_LIFTS_FLOOR}",
+        ok.len()
+    );
 }

@@ -123,7 +123,7 @@ impl Planner {
         let closed =
             self.close_fingers(model, ws, cloud, &cand.world_from_hand, &open, &cand.config);
         let pads = self.hand.pads(&cand.world_from_hand, &closed);
-        let r = self.cfg.touch_distance;
+        let r = self.cfg.hold_touch;
         let mut contacts: heapless::Vec<PointContact, MAX_CONTACTS> = heapless::Vec::new();
         let mut slots = 0u8;
         for (l, pad) in pads.iter().enumerate() {

@@ -117,8 +117,18 @@ pub struct PlannerConfig {
     /// Rank the output's candidates whose contacts on Γ are predicted to
     /// hold this mass (kg; weight through Γ's centroid, μ = 0.5, ≤ 10 N a
     /// link: [`super::hold`]) before those that are not (their scores lose
-    /// [`HOLD_PENALTY`]); 0, the default, skips the test.
+    /// [`HOLD_PENALTY`]); 0, the default, skips the test. With 0.3 kg the
+    /// top-ranked pinch on the demonstration's own box is no longer the
+    /// demonstrated grasp (12.6 mm from it; README, "Where we stand").
     pub hold_mass: f32,
+    /// How close to a cloud point, m, a link's pad centre must be after the
+    /// closure on Γ for the hold test to take the point as one of its
+    /// contacts ([`super::hold`]); 10 mm, the default, is the planner's
+    /// `touch_distance`. On the full clouds of the 14 objects with
+    /// `hold_mass` = 0.3 the top-ranked grasp lifts on 6, 7, 9, 8, 8 and 6
+    /// of them at 3, 4, 5, 6, 8 and 10 mm (6 without the test), but below
+    /// 10 mm the demonstrated pinch does not hold on its own box.
+    pub hold_touch: f32,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,
     /// Cloud points closer than this to a box face do not count as inside, m.
@@ -192,6 +202,7 @@ impl Default for PlannerConfig {
             stage2_steps: 24,
             stage2_fill: 0,
             hold_mass: 0.0,
+            hold_touch: 0.01,
             sigma_config: 0.12,
             collision_margin: 0.002,
             collision_weight: 0.5,
@@ -1253,8 +1264,11 @@ impl Planner {
     }
 
     /// Cloud points swept and table hits on the approach (waypoints before the
-    /// closure).
-    fn approach_hits<const K: usize, const C: usize>(
+    /// closure), and table hits of the open hand at the grasp pose (the
+    /// closure's first waypoint, where the planned links may touch Γ but
+    /// nothing may touch the table: the judge checks it, and the open
+    /// fingers reach lower than the closed ones).
+    pub(crate) fn approach_hits<const K: usize, const C: usize>(
         &self,
         model: &GraspModel<K, C>,
         ws: &PlannerWorkspace<'_>,
@@ -1270,6 +1284,10 @@ impl Planner {
         for w in &t.waypoints()[..t.closure_start()] {
             let boxes = self.hand.collision_boxes(&w.world_from_hand, &w.config);
             hits += self.penetrations(ws, cloud, &boxes, 1000) as u32;
+            table += self.table_hits(&boxes) as u32;
+        }
+        if let Some(w) = t.waypoints().get(t.closure_start()) {
+            let boxes = self.hand.collision_boxes(&w.world_from_hand, &w.config);
             table += self.table_hits(&boxes) as u32;
         }
         (

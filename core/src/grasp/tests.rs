@@ -730,6 +730,9 @@ fn bar_config() -> PlannerConfig {
             offset: 0.0,
         }),
         query_samples: 2048,
+        // The options' tests compare rankings without the hold test; the
+        // hold test's own sets its mass.
+        hold_mass: 0.0,
         ..PlannerConfig::default()
     }
 }
@@ -923,4 +926,65 @@ fn the_hold_test_reranks_without_changing_the_candidates() {
     // A heavier object: no more candidates hold than for a lighter one.
     let (_, s2, _) = run(2.0);
     assert!(s2.holding <= s1.holding);
+    // The test takes its contacts within `hold_touch` of the pads: with none
+    // in reach nothing holds, and every score loses the penalty.
+    let cfg = PlannerConfig {
+        hold_mass: 0.1,
+        hold_touch: 0.0,
+        ..bar_config()
+    };
+    let (none, s3) = plan_on_bar(&m, &cloud, cfg, |_, _, out, s| (out, s));
+    assert_eq!(s3.holding, 0);
+    for c in &none {
+        let p = plain.iter().find(|p| p.origin == c.origin).unwrap();
+        assert_eq!(c.score, p.score - HOLD_PENALTY);
+    }
+}
+
+#[test]
+fn an_open_hand_dipping_under_the_table_at_the_grasp_pose_is_a_table_hit() {
+    let (m, _, _) = learn(PINCH);
+    let planner = Planner::new(bar_config());
+    let hand = crate::hand::HandModel::default();
+    let q = m.config.at(1.0).clamped();
+    let open = planner::pre_grasp_for(&m.pre_grasp, &q);
+    let low = |pose: &Pose, c: &crate::hand::HandConfig| {
+        hand.collision_boxes(pose, c)
+            .iter()
+            .flat_map(|b| b.corners())
+            .map(|p| p.z)
+            .fold(f32::INFINITY, f32::min)
+    };
+    // A hand coming down onto the table (its back-off rises, so every
+    // earlier waypoint is higher) in which the open fingers reach lower than
+    // the closed ones, set with the open hand 1 mm into the table (the closed
+    // one then clears the table's 3 mm margin).
+    let found = (0..36 * 36).find_map(|k| {
+        let step = core::f32::consts::TAU / 36.0;
+        let r = Rot3::from_axis_angle(&Vec3::y_axis(), (k / 36) as f32 * step)
+            * Rot3::from_axis_angle(&Vec3::x_axis(), (k % 36) as f32 * step);
+        let pose = Pose::from_parts(Vec3::zeros().into(), r);
+        let (lc, lo) = (low(&pose, &q), low(&pose, &open));
+        ((r * m.approach).z < -0.7 && lo < lc - 0.01)
+            .then(|| Pose::from_parts(Vec3::new(0.0, 0.0, -0.001 - lo).into(), r))
+    });
+    let pose = found.expect("some orientation puts the open fingers lowest");
+    assert!(low(&pose, &q) > 0.005 && low(&pose, &open) < 0.0);
+    let mut b = Buffers::new(16, 64, 16);
+    let mut ws = b.ws();
+    // A cloud far from the hand: only the table can be hit.
+    let cloud = [SurfacePoint::flat(Vec3::new(1.0, 1.0, 1.0), Vec3::z())];
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    let (hits, table) = planner.approach_hits(&m, &ws, &cloud, &pose, &q);
+    assert_eq!(hits, 0);
+    assert!(
+        table > 0,
+        "the open hand at the grasp pose is under the table"
+    );
+    // The same grasp raised clear of the table: no hit.
+    let up = Pose::from_parts(
+        (pose.translation.vector + Vec3::new(0.0, 0.0, 0.03)).into(),
+        pose.rotation,
+    );
+    assert_eq!(planner.approach_hits(&m, &ws, &cloud, &up, &q), (0, 0));
 }

@@ -40,6 +40,10 @@ pub struct GraspArgs {
     /// Write the chosen grasp (pose, configuration, contacts, τ, F_τ) as JSON.
     #[arg(long, value_name = "GRASP.json")]
     pub out: Option<std::path::PathBuf>,
+    /// Planner options, as `run`'s `--planner` (`hold_mass=0.3,…`; not
+    /// `every_type`, which is the controller's).
+    #[arg(long, value_name = "K=V,…")]
+    pub planner: Option<String>,
 }
 
 fn parse_views(s: &str) -> anyhow::Result<Vec<usize>> {
@@ -70,7 +74,19 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
     let t0 = Instant::now();
     let cloud = object_cloud(&scene, &views, args.seed, 0.003).map_err(anyhow::Error::msg)?;
     let cloud_ms = t0.elapsed().as_secs_f64() * 1e3;
-    let planner = scene_planner(&scene);
+    let mut planner = scene_planner(&scene);
+    if let Some(list) = &args.planner {
+        let mut setup = gazegrasp_firmware::trial::TrialSetup::new(scene.clone(), args.seed);
+        let every_type = setup.active.every_grasp_type;
+        setup.apply_planner_options(list)?;
+        if setup.active.every_grasp_type != every_type {
+            anyhow::bail!("every_type is a controller option; `grasp` plans the types of --type");
+        }
+        planner.cfg = gazegrasp_core::grasp::PlannerConfig {
+            table: planner.cfg.table,
+            ..setup.planner
+        };
+    }
     let t1 = Instant::now();
     let threads = args.threads.map_or_else(Threads::available, Threads::new);
     let run = plan(
