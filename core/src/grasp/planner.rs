@@ -239,7 +239,9 @@ pub struct Candidate {
     pub contact: f32,
     /// ln C(q) (up to a constant).
     pub config_ll: f32,
-    /// Cloud points inside the hand at the grasp.
+    /// Cloud points inside the hand at the grasp: the closed hand's, and
+    /// those inside the open hand's links not planned to touch (the closure's
+    /// first waypoint).
     pub penetrations: u16,
     /// Cloud points swept on the approach (before the closure).
     pub approach_hits: u16,
@@ -749,18 +751,22 @@ impl Planner {
         } else {
             (pose, q, e)
         };
-        let (approach_hits, approach_table) = self.approach_hits(model, ws, cloud, &pose, &q);
+        let (approach_hits, approach_table, open_hits) =
+            self.approach_hits(model, ws, cloud, &pose, &q);
         let touching = self.touch_count(model, ws, cloud, &pose, &q);
         Candidate {
             world_from_hand: pose,
             config: q,
+            // Links inside Γ at the grasp pose before the closure count as
+            // penetrations, as the closed hand's do.
             score: e.total
+                - self.cfg.collision_weight * open_hits as f32
                 - self.cfg.approach_weight * approach_hits as f32
                 - self.cfg.table_weight * approach_table as f32
                 - self.com_penalty(model, &pose, centroid),
             contact: e.contact,
             config_ll: e.config,
-            penetrations: e.penetrations,
+            penetrations: e.penetrations.saturating_add(open_hits),
             approach_hits,
             table_hits: e.table + approach_table,
             touching,
@@ -1263,11 +1269,13 @@ impl Planner {
         out.clamped()
     }
 
-    /// Cloud points swept and table hits on the approach (waypoints before the
-    /// closure), and table hits of the open hand at the grasp pose (the
-    /// closure's first waypoint, where the planned links may touch Γ but
-    /// nothing may touch the table: the judge checks it, and the open
-    /// fingers reach lower than the closed ones).
+    /// The approach of τ against Γ and the table: cloud points swept and
+    /// table hits on the waypoints before the closure, with the table hits
+    /// of the open hand at the grasp pose (the closure's first waypoint,
+    /// which the judge checks too; the open fingers reach lower and wider
+    /// than the closed ones), and — third — the cloud points inside the open
+    /// hand's links there that are not planned to touch (the involved links
+    /// may touch Γ at the grasp pose, no other link may).
     pub(crate) fn approach_hits<const K: usize, const C: usize>(
         &self,
         model: &GraspModel<K, C>,
@@ -1275,9 +1283,9 @@ impl Planner {
         cloud: &[SurfacePoint],
         pose: &Pose,
         q: &HandConfig,
-    ) -> (u16, u16) {
+    ) -> (u16, u16, u16) {
         let Ok(t) = self.trajectory(model, pose, q) else {
-            return (u16::MAX, 0);
+            return (u16::MAX, 0, 0);
         };
         let mut hits: u32 = 0;
         let mut table: u32 = 0;
@@ -1286,13 +1294,23 @@ impl Planner {
             hits += self.penetrations(ws, cloud, &boxes, 1000) as u32;
             table += self.table_hits(&boxes) as u32;
         }
+        let mut open = 0;
         if let Some(w) = t.waypoints().get(t.closure_start()) {
             let boxes = self.hand.collision_boxes(&w.world_from_hand, &w.config);
             table += self.table_hits(&boxes) as u32;
+            let mut others: heapless::Vec<crate::hand::Obb, HAND_BOXES> = heapless::Vec::new();
+            for (b, lb) in boxes.iter().zip(LINK_BOXES.iter()) {
+                if !model.involved[lb.link.index()] {
+                    // At most HAND_BOXES: a push cannot fail.
+                    let _ = others.push(*b);
+                }
+            }
+            open = self.penetrations(ws, cloud, &others, 1000);
         }
         (
             hits.min(u16::MAX as u32) as u16,
             table.min(u16::MAX as u32) as u16,
+            open,
         )
     }
 

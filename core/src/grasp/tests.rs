@@ -975,8 +975,8 @@ fn an_open_hand_dipping_under_the_table_at_the_grasp_pose_is_a_table_hit() {
     // A cloud far from the hand: only the table can be hit.
     let cloud = [SurfacePoint::flat(Vec3::new(1.0, 1.0, 1.0), Vec3::z())];
     planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
-    let (hits, table) = planner.approach_hits(&m, &ws, &cloud, &pose, &q);
-    assert_eq!(hits, 0);
+    let (hits, table, open) = planner.approach_hits(&m, &ws, &cloud, &pose, &q);
+    assert_eq!((hits, open), (0, 0));
     assert!(
         table > 0,
         "the open hand at the grasp pose is under the table"
@@ -986,5 +986,79 @@ fn an_open_hand_dipping_under_the_table_at_the_grasp_pose_is_a_table_hit() {
         (pose.translation.vector + Vec3::new(0.0, 0.0, 0.03)).into(),
         pose.rotation,
     );
-    assert_eq!(planner.approach_hits(&m, &ws, &cloud, &up, &q), (0, 0));
+    assert_eq!(planner.approach_hits(&m, &ws, &cloud, &up, &q), (0, 0, 0));
+}
+
+#[test]
+fn at_the_grasp_pose_only_the_involved_links_of_the_open_hand_may_touch_the_cloud() {
+    let (m, _, _) = learn(PINCH);
+    let planner = Planner::new(bar_config());
+    let hand = crate::hand::HandModel::default();
+    let q = m.config.at(1.0).clamped();
+    let margin = bar_config().collision_margin;
+    // High above the table: only the cloud can be hit.
+    let pose = Pose::from_parts(
+        Vec3::new(0.0, 0.0, 0.5).into(),
+        Rot3::from_axis_angle(&Vec3::x_axis(), 2.0),
+    );
+    let t = planner.trajectory(&m, &pose, &q).unwrap();
+    let cs = t.closure_start();
+    let at = |k: usize| {
+        let w = &t.waypoints()[k];
+        hand.collision_boxes(&w.world_from_hand, &w.config)
+    };
+    // A point inside box `i` of the open hand at the grasp pose (by more
+    // than the collision margin) and inside no box before it nor any other
+    // box there: a lattice search through the box.
+    let only_in = |i: usize| {
+        let b = at(cs)[i];
+        let lattice = (0..7 * 7 * 7).map(|k| {
+            let f = |j: usize| (j as f32 - 3.0) / 3.5;
+            let l = Vec3::new(
+                f(k % 7) * (b.half.x - margin),
+                f(k / 7 % 7) * (b.half.y - margin),
+                f(k / 49) * (b.half.z - margin),
+            );
+            b.center + b.axes * l
+        });
+        let mut found = None;
+        for p in lattice {
+            let n_before: usize = (0..cs)
+                .map(|k| {
+                    at(k)
+                        .iter()
+                        .filter(|o| o.contains_with_margin(&p, margin))
+                        .count()
+                })
+                .sum();
+            let here = at(cs)
+                .iter()
+                .filter(|o| o.contains_with_margin(&p, margin))
+                .count();
+            if n_before == 0 && here == 1 {
+                found = Some(p);
+                break;
+            }
+        }
+        found
+    };
+    let hits_with = |p: Vec3| {
+        let cloud = [SurfacePoint::flat(p, Vec3::z())];
+        let mut b = Buffers::new(16, 64, 16);
+        let mut ws = b.ws();
+        planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+        planner.approach_hits(&m, &ws, &cloud, &pose, &q)
+    };
+    let involved = |i: usize| m.involved[crate::hand::LINK_BOXES[i].link.index()];
+    let boxes = crate::hand::HAND_BOXES;
+    let other = (0..boxes)
+        .filter(|&i| !involved(i))
+        .find_map(only_in)
+        .expect("a point only a link not planned to touch reaches, only at the grasp pose");
+    let planned = (0..boxes)
+        .filter(|&i| involved(i))
+        .find_map(only_in)
+        .expect("a point only a planned link reaches, only at the grasp pose");
+    assert_eq!(hits_with(other), (0, 0, 1));
+    assert_eq!(hits_with(planned), (0, 0, 0));
 }
