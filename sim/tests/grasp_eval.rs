@@ -29,8 +29,10 @@ fn evaluate(name: &str) -> (String, String, usize, usize) {
 }
 
 /// Objects (of the 14) on whose full cloud the planner's top-ranked grasp
-/// must lift: the floor of what was measured (see the README's Ranking
-/// headroom; `gazegrasp grasp --scene S --views all --judge-all` per object).
+/// must lift: what was measured on 2026-12-22 with the open-hand checks at
+/// the grasp pose (7: bowl_small, bucket, coke, cup1, glass2, mug1,
+/// toothpaste; README, "Where we stand"; `gazegrasp grasp --scene S --views
+/// all --judge-all` per object).
 const TOP_LIFTS_FLOOR: usize = 7;
 
 #[test]

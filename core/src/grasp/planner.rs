@@ -125,9 +125,10 @@ pub struct PlannerConfig {
     /// closure on Γ for the hold test to take the point as one of its
     /// contacts ([`super::hold`]); 10 mm, the default, is the planner's
     /// `touch_distance`. On the full clouds of the 14 objects with
-    /// `hold_mass` = 0.3 the top-ranked grasp lifts on 6, 7, 9, 8, 8 and 6
-    /// of them at 3, 4, 5, 6, 8 and 10 mm (6 without the test), but below
-    /// 10 mm the demonstrated pinch does not hold on its own box.
+    /// `hold_mass` = 0.3 the top-ranked grasp lifted on 6, 7, 9, 8, 8 and 6
+    /// of them at 3, 4, 5, 6, 8 and 10 mm (6 without the test; measured
+    /// before the open-hand checks of [`Planner::plan`]'s stage two), but
+    /// below 10 mm the demonstrated pinch does not hold on its own box.
     pub hold_touch: f32,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,
