@@ -20,7 +20,9 @@
 //! the set of voxels whose centres lie in one of the hand's collision boxes at
 //! some pose along τ (sampled at most `sweep_step` apart), less the voxels of
 //! the links that are meant to touch the object at the final pose and those
-//! within `contact_clearance` of a planned contact.
+//! within `contact_clearance` of a planned contact — but never the voxels
+//! the other links sweep, near a contact or not (they are not meant to touch
+//! anything; the judge counts their touch as a collision).
 //!
 //! Storage: every buffer comes from [`ActiveStorage`]; the sizes bound the
 //! map, the cloud, the candidates and the grasps held for T. Running out is a
@@ -636,14 +638,14 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         });
         // The final contacts are meant to touch: drop the boxes of the links
         // in contact at the final pose and the voxels around each contact.
+        let mut in_contact = [false; LINKS];
+        for c in plan.contacts.iter() {
+            if let Some(f) = in_contact.get_mut(c.link.index()) {
+                *f = true;
+            }
+        }
         if let Some(last) = plan.trajectory.waypoints().last() {
             let boxes = hand.collision_boxes(&last.world_from_hand, &last.config);
-            let mut in_contact = [false; LINKS];
-            for c in plan.contacts.iter() {
-                if let Some(f) = in_contact.get_mut(c.link.index()) {
-                    *f = true;
-                }
-            }
             for (i, b) in boxes.iter().enumerate().take(HAND_BOXES) {
                 if in_contact
                     .get(LINK_BOXES[i].link.index())
@@ -662,6 +664,15 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             ));
             block.mark_obb(&cube, false);
         }
+        // The other links are not meant to touch anything, near a contact or
+        // not: what they sweep stays in Λc.
+        self.for_each_swept_pose(plan, |pose, q| {
+            for (i, b) in hand.collision_boxes(pose, q).iter().enumerate() {
+                if !in_contact[LINK_BOXES[i].link.index()] {
+                    block.mark_obb(b, true);
+                }
+            }
+        });
         Ok(block)
     }
 }
