@@ -668,7 +668,12 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         // not: what they sweep stays in Λc.
         self.for_each_swept_pose(plan, |pose, q| {
             for (i, b) in hand.collision_boxes(pose, q).iter().enumerate() {
-                if !in_contact[LINK_BOXES[i].link.index()] {
+                let planned = LINK_BOXES
+                    .get(i)
+                    .and_then(|lb| in_contact.get(lb.link.index()))
+                    .copied()
+                    .unwrap_or(false);
+                if !planned {
                     block.mark_obb(b, true);
                 }
             }

@@ -26,16 +26,17 @@ fn planner_options_reach_the_plan_and_bad_ones_are_refused() {
     // The hold test only reranks: the same number of candidates.
     let held = summary(&grasp(&["--planner", "hold_mass=0.3"]));
     assert_eq!(plain["candidates"], held["candidates"]);
-    // Fewer stage-one candidates through the same planner: a different plan.
+    // Fewer annealing steps through the same planner: a different plan.
     let short = summary(&grasp(&["--planner", "stage1_steps=2,stage2_steps=2"]));
     assert_ne!(plain["score"], short["score"]);
-    for bad in ["every_type=on", "hold_touch=-1", "warp=9"] {
+    for (bad, key) in [
+        ("every_type=on", "every_type"),
+        ("hold_touch=-1", "hold_touch"),
+        ("warp=9", "warp"),
+    ] {
         let out = grasp(&["--planner", bad]);
         assert!(!out.status.success(), "{bad} was taken");
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(
-            err.contains("every_type") || err.contains("hold_touch") || err.contains("warp"),
-            "{bad}: {err}"
-        );
+        assert!(err.contains(key), "{bad}: {err}");
     }
 }
