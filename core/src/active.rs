@@ -37,7 +37,7 @@ use crate::depth::DepthFrame;
 use crate::grasp::{
     Candidate, ContactConfig, Fork, GraspModel, GraspPlan, Planner, PlannerWorkspace, QueryKernel,
 };
-use crate::hand::{HAND_BOXES, HandConfig, LINK_BOXES, LINKS, Obb, Waypoint};
+use crate::hand::{HandConfig, LINK_BOXES, LINKS, Obb, Waypoint};
 use crate::math::{Aabb, Pose, Vec3, pose_is_finite};
 use crate::nbv::contact;
 use crate::nbv::gain::{GainTable, SensorModel};
@@ -631,27 +631,34 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             VoxelBlock::with_min_cell(cells, &region, self.cfg.resolution as f32, min_cell_voxels)
                 .map_err(|_| BackendError::Capacity)?;
         Self::fill_block(&self.octree, &mut block, self.occupied_l);
-        self.for_each_swept_pose(plan, |pose, q| {
-            for b in hand.collision_boxes(pose, q).iter() {
-                block.mark_obb(b, true);
-            }
-        });
-        // The final contacts are meant to touch: drop the boxes of the links
-        // in contact at the final pose and the voxels around each contact.
+        // The links in contact at the final pose are meant to touch; the
+        // others are not meant to touch anything.
         let mut in_contact = [false; LINKS];
         for c in plan.contacts.iter() {
             if let Some(f) = in_contact.get_mut(c.link.index()) {
                 *f = true;
             }
         }
+        let planned = |i: usize| {
+            LINK_BOXES
+                .get(i)
+                .and_then(|lb| in_contact.get(lb.link.index()))
+                .copied()
+                .unwrap_or(false)
+        };
+        // What the planned links sweep, less their boxes at the final pose
+        // and the voxels around each contact ...
+        self.for_each_swept_pose(plan, |pose, q| {
+            for (i, b) in hand.collision_boxes(pose, q).iter().enumerate() {
+                if planned(i) {
+                    block.mark_obb(b, true);
+                }
+            }
+        });
         if let Some(last) = plan.trajectory.waypoints().last() {
             let boxes = hand.collision_boxes(&last.world_from_hand, &last.config);
-            for (i, b) in boxes.iter().enumerate().take(HAND_BOXES) {
-                if in_contact
-                    .get(LINK_BOXES[i].link.index())
-                    .copied()
-                    .unwrap_or(false)
-                {
+            for (i, b) in boxes.iter().enumerate() {
+                if planned(i) {
                     block.mark_obb(b, false);
                 }
             }
@@ -664,16 +671,10 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             ));
             block.mark_obb(&cube, false);
         }
-        // The other links are not meant to touch anything, near a contact or
-        // not: what they sweep stays in Λc.
+        // ... and everything the other links sweep, near a contact or not.
         self.for_each_swept_pose(plan, |pose, q| {
             for (i, b) in hand.collision_boxes(pose, q).iter().enumerate() {
-                let planned = LINK_BOXES
-                    .get(i)
-                    .and_then(|lb| in_contact.get(lb.link.index()))
-                    .copied()
-                    .unwrap_or(false);
-                if !planned {
+                if !planned(i) {
                     block.mark_obb(b, true);
                 }
             }
