@@ -36,8 +36,10 @@ pub const MU: f32 = 0.5;
 pub const MAX_LINK_FORCE: f32 = 10.0;
 
 /// A cloud point counts as a contact of a pad only if the pad faces it: the
-/// cosine between the pad's normal and the push into the surface.
-const MIN_FACING: f32 = 0.7;
+/// least cosine between the pad's normal and the push into the surface
+/// (60°: a distal pad of the demonstrated pinch meets its box face at 52°,
+/// and the judge takes any link on the surface as a contact).
+const MIN_FACING: f32 = 0.5;
 
 /// How far behind its pad's plane a point may lie and still be a contact, m.
 const BEHIND: f32 = 0.002;
@@ -146,8 +148,11 @@ impl Planner {
                 if (s.p - c).dot(&pad.normal) < -BEHIND {
                     return None;
                 }
-                // The normal on the pad's side of the surface, reversed.
-                let out = if (c - s.p).dot(&s.n) >= 0.0 {
+                // The normal on the pad's side of the surface, reversed. The
+                // side is the one the pad faces, not the one the pad's centre
+                // lies on: after the closure a pad may sit a little inside
+                // the surface.
+                let out = if s.n.dot(&pad.normal) <= 0.0 {
                     s.n
                 } else {
                     -s.n

@@ -1062,3 +1062,40 @@ fn at_the_grasp_pose_only_the_involved_links_of_the_open_hand_may_touch_the_clou
     assert_eq!(hits_with(other), (0, 0, 1));
     assert_eq!(hits_with(planned), (0, 0, 0));
 }
+
+#[test]
+fn the_demonstrated_pinch_holds_its_own_box_at_every_contact_radius() {
+    // The demonstration lifts its box in the judge, so the hold test on the
+    // box's own cloud must say it holds. Two ways it did not (before
+    // 2026-12-22): after the closure on Γ the thumb's distal pad sits 1.1 mm
+    // inside the box face, and the side of the surface was taken from the
+    // pad's position (so the push pointed out of the box, away from the
+    // pad); and the middle finger's distal pad meets its face at 52°, beyond
+    // the 45° the test allowed. Each lost a link: from 3 to 8 mm the grasp
+    // failed the test.
+    let (m, cloud, demo) = learn(PINCH);
+    let d = Demonstration::parse(PINCH).unwrap();
+    let up = Vec3::z();
+    let target = hold::HoldTarget::of_cloud(&cloud, up, 0.3).unwrap();
+    let mut c = Candidate::ZERO;
+    c.world_from_hand = demo;
+    c.config = d.header.grasp;
+    for r in [0.003f32, 0.004, 0.005, 0.006, 0.008, 0.01] {
+        let planner = Planner::new(PlannerConfig {
+            table: Some(Plane {
+                normal: up,
+                offset: 0.0,
+            }),
+            hold_touch: r,
+            ..PlannerConfig::default()
+        });
+        let mut b = Buffers::new(cloud.len(), 4096, 3000);
+        let mut ws = b.ws();
+        planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+        assert!(planner.holds(&m, &ws, &cloud, &c, &target), "{r} m");
+        // 3 kg (29 N) is more than friction can carry: the pushes are
+        // across the box, at most 4 links × 10 N × μ 0.5 = 20 N along it.
+        let heavy = hold::HoldTarget::of_cloud(&cloud, up, 3.0).unwrap();
+        assert!(!planner.holds(&m, &ws, &cloud, &c, &heavy), "{r} m");
+    }
+}
