@@ -22,7 +22,11 @@
 //! the links that are meant to touch the object at the final pose and those
 //! within `contact_clearance` of a planned contact — but never the voxels
 //! the other links sweep, near a contact or not (they are not meant to touch
-//! anything; the judge counts their touch as a collision).
+//! anything; the judge counts their touch as a collision). On the approach
+//! (τ up to the grasp pose with the fingers open) it also holds the
+//! occupied cells within half a cell of those links' boxes: a link skimming
+//! the seen surface by less than that contains no cell centre, and the
+//! judge counts a skim as a collision too.
 //!
 //! Storage: every buffer comes from [`ActiveStorage`]; the sizes bound the
 //! map, the cloud, the candidates and the grasps held for T. Running out is a
@@ -41,7 +45,7 @@ use crate::hand::{HandConfig, LINK_BOXES, LINKS, Obb, Waypoint};
 use crate::math::{Aabb, Pose, Vec3, pose_is_finite};
 use crate::nbv::contact;
 use crate::nbv::gain::{GainTable, SensorModel};
-use crate::nbv::grid::{Cell, VirtualCamera, VoxelBlock, ZEntry};
+use crate::nbv::grid::{Cell, UNKNOWN, VirtualCamera, VoxelBlock, ZEntry, quantise};
 use crate::nbv::safety::CollisionModel;
 use crate::octree::{Node, Octree, OctreeConfig, ProjectiveIntegrator, ScanOptions};
 use crate::perception::{
@@ -582,8 +586,12 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
 
     /// The hand's poses along τ, at most `sweep_step` apart, with the
     /// configuration interpolated alongside.
-    fn for_each_swept_pose(&self, plan: &GraspPlan, mut f: impl FnMut(&Pose, &HandConfig)) {
-        let wps: &[Waypoint] = plan.trajectory.waypoints();
+    fn for_each_swept_pose(&self, plan: &GraspPlan, f: impl FnMut(&Pose, &HandConfig)) {
+        self.for_each_swept_pose_in(plan.trajectory.waypoints(), f);
+    }
+
+    /// [`Self::for_each_swept_pose`] over a run of waypoints.
+    fn for_each_swept_pose_in(&self, wps: &[Waypoint], mut f: impl FnMut(&Pose, &HandConfig)) {
         let Some(first) = wps.first() else {
             return;
         };
@@ -671,14 +679,37 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
             ));
             block.mark_obb(&cube, false);
         }
-        // ... and everything the other links sweep, near a contact or not.
-        self.for_each_swept_pose(plan, |pose, q| {
-            for (i, b) in hand.collision_boxes(pose, q).iter().enumerate() {
-                if !planned(i) {
+        // ... and everything the other links sweep, near a contact or not;
+        // on the approach (τ up to and including the grasp pose with the
+        // fingers open, where the judge counts any touch) also the occupied
+        // cells within half a cell of their boxes: a link skimming the seen
+        // surface contains no cell centre.
+        let wps = plan.trajectory.waypoints();
+        let split = plan.trajectory.closure_start().min(wps.len());
+        let (approach, closure) = (
+            wps.get(..(split + 1).min(wps.len())).unwrap_or(wps),
+            wps.get(split..).unwrap_or(&[]),
+        );
+        let grow = Vec3::repeat(0.5 * block.cell_size());
+        let occ = quantise(self.occupied_l);
+        let occupied = |c: &Cell| c.l != UNKNOWN && c.l >= occ;
+        for (run, skims) in [(approach, true), (closure, false)] {
+            self.for_each_swept_pose_in(run, |pose, q| {
+                for (i, b) in hand.collision_boxes(pose, q).iter().enumerate() {
+                    if planned(i) {
+                        continue;
+                    }
                     block.mark_obb(b, true);
+                    if skims {
+                        let grown = Obb {
+                            half: b.half + grow,
+                            ..*b
+                        };
+                        block.mark_obb_if(&grown, true, occupied);
+                    }
                 }
-            }
-        });
+            });
+        }
         Ok(block)
     }
 }

@@ -397,6 +397,11 @@ impl<'a> VoxelBlock<'a> {
     /// the centres inside the box form one interval along x, found from the
     /// three slabs of the box.
     pub fn mark_obb(&mut self, b: &Obb, on: bool) {
+        self.mark_obb_if(b, on, |_| true);
+    }
+
+    /// [`VoxelBlock::mark_obb`] for the cells `keep` accepts only.
+    pub fn mark_obb_if(&mut self, b: &Obb, on: bool, keep: impl Fn(&Cell) -> bool) {
         if !b.is_finite() {
             return;
         }
@@ -455,6 +460,9 @@ impl<'a> VoxelBlock<'a> {
                     continue;
                 };
                 for c in &mut self.cells[a..=z] {
+                    if !keep(c) {
+                        continue;
+                    }
                     if on {
                         c.mark |= 1;
                     } else {
@@ -718,6 +726,34 @@ mod tests {
             blk.mark_obb(&obb, false);
             assert_eq!(blk.marked(), 0);
         }
+    }
+
+    #[test]
+    fn mark_obb_if_marks_only_the_kept_cells_inside() {
+        let region =
+            Aabb::from_corners(Vec3::new(-0.02, -0.02, -0.02), Vec3::new(0.02, 0.02, 0.02));
+        let mut s = std::vec![Cell::EMPTY; 10_000];
+        let mut blk = VoxelBlock::new(&mut s, &region, 0.0025).unwrap();
+        // Occupied voxels on the plane z = 0 (lattice index 0 along z).
+        for i in -8..8 {
+            for j in -8..8 {
+                blk.merge_voxel([i, j, 0], 2.0);
+            }
+        }
+        let b = Obb::from_aabb(&Aabb::from_corners(
+            Vec3::new(-0.01, -0.01, -0.005),
+            Vec3::new(0.01, 0.01, 0.005),
+        ));
+        blk.mark_obb_if(&b, true, |c| c.l != UNKNOWN && c.l > 0);
+        // The box's centres on that plane: 8 × 8 (z = 1.25 mm is inside).
+        assert_eq!(blk.marked(), 64);
+        assert!(blk.marked_logodds().all(|l| l.is_some_and(|l| l > 1.9)));
+        // Unkept cells are left as they were, marked or not.
+        blk.mark_obb(&b, true);
+        let all = blk.marked();
+        assert!(all > 64);
+        blk.mark_obb_if(&b, false, |c| c.l == UNKNOWN);
+        assert_eq!(blk.marked(), 64);
     }
 
     #[test]
