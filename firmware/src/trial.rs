@@ -326,7 +326,8 @@ impl TrialSetup {
     /// ≥ 0), `seat_hand=on|off`, `settle_fingers=on|off`,
     /// `touch_fingers=on|off`, `stage1_steps=N`,
     /// `stage2_steps=N` (0 … 10 000), `stage2_fill=N` (0 … 10⁶),
-    /// `hold_mass=KG` (0 … 100), `hold_touch=M`, `query_samples=N` (1 …
+    /// `hold_mass=KG` (0 … 100), `hold_touch=M`, `hold_top=N` (0 … 10⁶),
+    /// `query_samples=N` (1 …
     /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them) and
     /// `every_type=on|off` (plan every grasp type and keep the best-scoring
     /// grasp: [`ActiveConfig::every_grasp_type`]). Nothing is changed when any
@@ -384,6 +385,7 @@ impl TrialSetup {
                     planner.hold_mass = v;
                 }
                 "hold_touch" => planner.hold_touch = metres()?,
+                "hold_top" => planner.hold_top = count(1_000_000)?,
                 "query_samples" => {
                     let n = count(MAX_QUERY_SAMPLES)?;
                     if n == 0 {
@@ -394,7 +396,7 @@ impl TrialSetup {
                 }
                 "every_type" => every_type = on_off()?,
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, query_samples, every_type)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, query_samples, every_type)"
                 ),
             }
         }
@@ -1244,11 +1246,12 @@ mod tests {
         assert_eq!(s.planner.stage1_steps, 12);
         assert_eq!(s.planner.query_samples, 8192);
         assert_eq!(s.capacities.query_per_link, 8192);
-        s.apply_planner_options("stage2_fill=900,hold_mass=0.3,hold_touch=0.005")
+        s.apply_planner_options("stage2_fill=900,hold_mass=0.3,hold_touch=0.005,hold_top=2")
             .unwrap();
         assert_eq!(s.planner.stage2_fill, 900);
         assert_eq!(s.planner.hold_mass, 0.3);
         assert_eq!(s.planner.hold_touch, 0.005);
+        assert_eq!(s.planner.hold_top, 2);
         assert!(!s.active.every_grasp_type);
         s.apply_planner_options("every_type=on").unwrap();
         assert!(s.active.every_grasp_type);
@@ -1274,6 +1277,8 @@ mod tests {
             "hold_mass=nan",
             "hold_mass=1000",
             "hold_touch=-0.001",
+            "hold_top=-1",
+            "hold_top=2000000",
             "stage2_fill=-1",
             "every_type=both",
             "bogus=1",

@@ -130,6 +130,11 @@ pub struct PlannerConfig {
     /// before the open-hand checks of [`Planner::plan`]'s stage two), but
     /// below 10 mm the demonstrated pinch does not hold on its own box.
     pub hold_touch: f32,
+    /// How many of the output's best candidates the hold test judges; the
+    /// holding ones of them rank first, then the rest by score (the
+    /// untested ones lose [`HOLD_PENALTY`] too). 0, the default, tests them
+    /// all.
+    pub hold_top: usize,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,
     /// Cloud points closer than this to a box face do not count as inside, m.
@@ -204,6 +209,7 @@ impl Default for PlannerConfig {
             stage2_fill: 0,
             hold_mass: 0.0,
             hold_touch: 0.01,
+            hold_top: 0,
             sigma_config: 0.12,
             collision_margin: 0.002,
             collision_weight: 0.5,
@@ -598,17 +604,21 @@ impl Planner {
         }
         sort_candidates(&mut ws.stage1[..kept]);
         let n = kept.min(out.len());
+        let tested = match self.cfg.hold_top {
+            0 => n,
+            k => k.min(n),
+        };
         let up = self.cfg.table.map_or(Vec3::z(), |t| t.normal);
         if self.cfg.hold_mass > 0.0
             && let Some(target) = super::hold::HoldTarget::of_cloud(cloud, up, self.cfg.hold_mass)
         {
-            // The hold test on the output's candidates, in chunks.
+            // The hold test on the output's best candidates, in chunks.
             let slots = core::mem::take(&mut ws.stage1);
             {
                 let shared: &PlannerWorkspace<'_> = ws;
                 run_chunks(
                     fork,
-                    &mut slots[..n],
+                    &mut slots[..tested],
                     false,
                     &|c: &mut Chunk<'_>| {
                         for slot in c.slots.iter_mut() {
@@ -621,6 +631,10 @@ impl Planner {
                     },
                     &mut stats,
                 );
+            }
+            // The untested ones cannot be said to hold.
+            for slot in slots.get_mut(tested..n).unwrap_or(&mut []) {
+                slot.score -= HOLD_PENALTY;
             }
             ws.stage1 = slots;
             sort_candidates(&mut ws.stage1[..n]);

@@ -942,6 +942,66 @@ fn the_hold_test_reranks_without_changing_the_candidates() {
 }
 
 #[test]
+fn hold_top_judges_only_the_best_candidates_and_ranks_the_rest_by_score() {
+    let (m, _, _) = learn(PINCH);
+    let cloud = bar_cloud();
+    let run = |hold_mass: f32, hold_top: usize| {
+        let cfg = PlannerConfig {
+            hold_mass,
+            hold_top,
+            ..bar_config()
+        };
+        plan_on_bar(&m, &cloud, cfg, |planner, ws, out, s| {
+            let target = hold::HoldTarget::of_cloud(&cloud, Vec3::z(), 0.1).unwrap();
+            let holds: Vec<bool> = out
+                .iter()
+                .map(|c| planner.holds(&m, ws, &cloud, c, &target))
+                .collect();
+            (out, s, holds)
+        })
+    };
+    let (plain, _, plain_holds) = run(0.0, 0);
+    // The k where the plain ranking's best k hold some but not all.
+    let k = (2..plain.len())
+        .find(|&k| {
+            let h = plain_holds[..k].iter().filter(|&&h| h).count();
+            h > 0 && h < k
+        })
+        .expect("a mixed head of the ranking");
+    let (top, s, _) = run(0.1, k);
+    assert_eq!(top.len(), plain.len());
+    let held: Vec<u32> = plain[..k]
+        .iter()
+        .zip(&plain_holds)
+        .filter(|(_, h)| **h)
+        .map(|(c, _)| c.origin)
+        .collect();
+    assert_eq!(s.holding, held.len());
+    // First the holding ones of the plain best k, in their order, then all
+    // the others in the plain order, each less the penalty.
+    let want: Vec<u32> = held
+        .iter()
+        .copied()
+        .chain(plain.iter().map(|c| c.origin).filter(|o| !held.contains(o)))
+        .collect();
+    let got: Vec<u32> = top.iter().map(|c| c.origin).collect();
+    assert_eq!(got, want);
+    for c in &top {
+        let p = plain.iter().find(|p| p.origin == c.origin).unwrap();
+        let penalty = if held.contains(&c.origin) {
+            0.0
+        } else {
+            HOLD_PENALTY
+        };
+        assert_eq!(c.score, p.score - penalty);
+    }
+    // 0 judges them all: the holding ones of the whole list come first.
+    let (all, s_all, _) = run(0.1, 0);
+    assert!(s_all.holding >= s.holding);
+    assert_eq!(all.len(), plain.len());
+}
+
+#[test]
 fn an_open_hand_dipping_under_the_table_at_the_grasp_pose_is_a_table_hit() {
     let (m, _, _) = learn(PINCH);
     let planner = Planner::new(bar_config());
