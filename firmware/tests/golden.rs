@@ -20,7 +20,7 @@ use gazegrasp_firmware::trial::{TrialReport, TrialSetup, learn_models, run_trial
 use gazegrasp_sim::scene::builtin_scene;
 
 /// The scenes and seeds of the golden trials.
-pub const CASES: [(&str, u64); 3] = [("mug1", 2), ("coke", 1), ("mrmuscle", 1)];
+pub const CASES: [(&str, u64); 3] = [("mug1", 2), ("coke", 1), ("mrmuscle", 3)];
 
 fn golden_path(scene: &str, seed: u64) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

@@ -176,10 +176,16 @@ mod tests {
             assert_eq!(bits(&one), bits(&rev), "{t:?}, chunks last first");
             assert_eq!(s1, sr);
             // Both stages ran in chunks of ⌈n / FORK_CHUNKS⌉ candidates: 16
-            // of 25 for stage one's 400, 14 of 3 for stage two's 40.
+            // of 25 for stage one's 400, 14 of 3 for stage two's 40; then
+            // the hold test on the best `hold_top` (2) of the output, one
+            // chunk each.
             let chunks = |n: usize| n.div_ceil(n.div_ceil(gazegrasp_core::grasp::FORK_CHUNKS));
             assert_eq!(s1.stage2, 40);
-            assert_eq!(back.0.load(Ordering::Relaxed), chunks(400) + chunks(40));
+            let held = s1.candidates.min(PlannerConfig::default().hold_top);
+            assert_eq!(
+                back.0.load(Ordering::Relaxed),
+                chunks(400) + chunks(40) + chunks(held)
+            );
         }
     }
 

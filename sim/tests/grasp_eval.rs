@@ -29,11 +29,11 @@ fn evaluate(name: &str) -> (String, String, usize, usize) {
 }
 
 /// Objects (of the 14) on whose full cloud the planner's top-ranked grasp
-/// must lift: what was measured on 2026-12-22 with the open-hand checks at
-/// the grasp pose (7: bowl_small, bucket, coke, cup1, glass2, mug1,
-/// toothpaste; README, "Where we stand"; `gazegrasp grasp --scene S --views
-/// all --judge-all` per object).
-const TOP_LIFTS_FLOOR: usize = 7;
+/// must lift: what was measured on 2026-12-22 with the hold test choosing
+/// between the two best (8: bowl_small, bucket, coke, cup1, glass2,
+/// guttering, mug1, toothpaste; 7, without guttering, before it; README,
+/// "Where we stand"; `gazegrasp grasp --scene S --views all` per object).
+const TOP_LIFTS_FLOOR: usize = 8;
 
 #[test]
 fn full_clouds_top_ranked_grasp_lifts_at_least_the_measured_floor() {

@@ -117,23 +117,22 @@ pub struct PlannerConfig {
     /// Rank the output's candidates whose contacts on Γ are predicted to
     /// hold this mass (kg; weight through Γ's centroid, μ = 0.5, ≤ 10 N a
     /// link: [`super::hold`]) before those that are not (their scores lose
-    /// [`HOLD_PENALTY`]); 0, the default, skips the test. With 0.3 kg the
-    /// top-ranked pinch on the demonstration's own box is no longer the
-    /// demonstrated grasp (12.6 mm from it; README, "Where we stand").
+    /// [`HOLD_PENALTY`]); 0 skips the test. 0.3 kg, the default since
+    /// 2026-12-22 with `hold_top` = 2 (README, "Where we stand").
     pub hold_mass: f32,
     /// How close to a cloud point, m, a link's pad centre must be after the
     /// closure on Γ for the hold test to take the point as one of its
     /// contacts ([`super::hold`]); 10 mm, the default, is the planner's
-    /// `touch_distance`. On the full clouds of the 14 objects with
-    /// `hold_mass` = 0.3 the top-ranked grasp lifted on 6, 7, 9, 8, 8 and 6
-    /// of them at 3, 4, 5, 6, 8 and 10 mm (6 without the test; measured
-    /// before the open-hand checks of [`Planner::plan`]'s stage two), but
-    /// below 10 mm the demonstrated pinch does not hold on its own box.
+    /// `touch_distance`.
     pub hold_touch: f32,
     /// How many of the output's best candidates the hold test judges; the
     /// holding ones of them rank first, then the rest by score (the
-    /// untested ones lose [`HOLD_PENALTY`] too). 0, the default, tests them
-    /// all.
+    /// untested ones lose [`HOLD_PENALTY`] too); 0 tests them all. The
+    /// default, 2, lets the test choose between the two best: on a partial
+    /// Γ it misjudges too often to rerank the whole list (the test of every
+    /// candidate lost trials), while between the top two it lifts the full
+    /// clouds' top-ranked grasp on 8 of the 14 objects, against 7 without
+    /// it, and nbv's trials from 84 to 86 of 168 (README).
     pub hold_top: usize,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,
@@ -207,9 +206,9 @@ impl Default for PlannerConfig {
             stage1_steps: 24,
             stage2_steps: 24,
             stage2_fill: 0,
-            hold_mass: 0.0,
+            hold_mass: 0.3,
             hold_touch: 0.01,
-            hold_top: 0,
+            hold_top: 2,
             sigma_config: 0.12,
             collision_margin: 0.002,
             collision_weight: 0.5,

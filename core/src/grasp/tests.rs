@@ -733,6 +733,7 @@ fn bar_config() -> PlannerConfig {
         // The options' tests compare rankings without the hold test; the
         // hold test's own sets its mass.
         hold_mass: 0.0,
+        hold_top: 0,
         ..PlannerConfig::default()
     }
 }
