@@ -327,6 +327,7 @@ impl TrialSetup {
     /// `touch_fingers=on|off`, `stage1_steps=N`,
     /// `stage2_steps=N` (0 … 10 000), `stage2_fill=N` (0 … 10⁶),
     /// `hold_mass=KG` (0 … 100), `hold_touch=M`, `hold_top=N` (0 … 10⁶),
+    /// `hold_expert=W` (0 … 1000),
     /// `query_samples=N` (1 …
     /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them) and
     /// `every_type=on|off` (plan every grasp type and keep the best-scoring
@@ -386,6 +387,15 @@ impl TrialSetup {
                 }
                 "hold_touch" => planner.hold_touch = metres()?,
                 "hold_top" => planner.hold_top = count(1_000_000)?,
+                "hold_expert" => {
+                    let v: f32 = value
+                        .parse()
+                        .map_err(|_| anyhow!("hold_expert wants a weight, got {value:?}"))?;
+                    if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
+                        anyhow::bail!("hold_expert wants a weight 0 … 1000, got {value:?}");
+                    }
+                    planner.hold_expert = v;
+                }
                 "query_samples" => {
                     let n = count(MAX_QUERY_SAMPLES)?;
                     if n == 0 {
@@ -396,7 +406,7 @@ impl TrialSetup {
                 }
                 "every_type" => every_type = on_off()?,
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, query_samples, every_type)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, hold_expert, query_samples, every_type)"
                 ),
             }
         }
@@ -1246,12 +1256,15 @@ mod tests {
         assert_eq!(s.planner.stage1_steps, 12);
         assert_eq!(s.planner.query_samples, 8192);
         assert_eq!(s.capacities.query_per_link, 8192);
-        s.apply_planner_options("stage2_fill=900,hold_mass=0.3,hold_touch=0.005,hold_top=2")
-            .unwrap();
+        s.apply_planner_options(
+            "stage2_fill=900,hold_mass=0.3,hold_touch=0.005,hold_top=2,hold_expert=4",
+        )
+        .unwrap();
         assert_eq!(s.planner.stage2_fill, 900);
         assert_eq!(s.planner.hold_mass, 0.3);
         assert_eq!(s.planner.hold_touch, 0.005);
         assert_eq!(s.planner.hold_top, 2);
+        assert_eq!(s.planner.hold_expert, 4.0);
         assert!(!s.active.every_grasp_type);
         s.apply_planner_options("every_type=on").unwrap();
         assert!(s.active.every_grasp_type);
@@ -1279,6 +1292,9 @@ mod tests {
             "hold_touch=-0.001",
             "hold_top=-1",
             "hold_top=2000000",
+            "hold_expert=-1",
+            "hold_expert=inf",
+            "hold_expert=1e4",
             "stage2_fill=-1",
             "every_type=both",
             "bogus=1",

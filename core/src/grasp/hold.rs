@@ -23,6 +23,14 @@ use crate::hand::LINKS;
 use crate::math::{Aabb, Vec3, is_finite3};
 use crate::surface::{SurfacePoint, any_perpendicular};
 
+/// The masses [`Planner::hold_capacity`] tells apart, kg: roughly
+/// logarithmic, from 50 g (the lightest test objects weigh 20–40 g) to well
+/// past the heaviest (0.55 kg, 0.83 kg with the judge's lift margin).
+pub const HOLD_LADDER: [f32; 11] = [0.05, 0.1, 0.2, 0.3, 0.45, 0.6, 0.8, 1.0, 1.3, 1.7, 2.2];
+
+/// Gravity, m/s².
+const GRAVITY: f32 = 9.81;
+
 /// Point contacts taken per touching link.
 pub const CONTACTS_PER_LINK: usize = 2;
 
@@ -94,7 +102,7 @@ impl HoldTarget {
             com,
             up: up / len,
             radius: radius.max(0.01),
-            weight: mass * 9.81,
+            weight: mass * GRAVITY,
         })
     }
 }
@@ -119,6 +127,60 @@ impl Planner {
         cand: &Candidate,
         target: &HoldTarget,
     ) -> bool {
+        let (contacts, links) = self.hold_contacts(model, ws, cloud, cand);
+        !contacts.is_empty() && lift_feasible(&contacts, links, target)
+    }
+
+    /// The largest mass of [`HOLD_LADDER`] the candidate's contacts on Γ
+    /// could hold (the weight through `target.com`; `target.weight` is not
+    /// used), kg; 0 when they cannot hold its first rung. Holding is
+    /// monotone in the weight (a force that holds a weight, scaled down,
+    /// holds a lighter one within the same limits), so a bisection over the
+    /// rungs finds it with four feasibility tests.
+    pub fn hold_capacity<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        cand: &Candidate,
+        target: &HoldTarget,
+    ) -> f32 {
+        let (contacts, links) = self.hold_contacts(model, ws, cloud, cand);
+        if contacts.is_empty() {
+            return 0.0;
+        }
+        let holds = |mass: f32| {
+            lift_feasible(
+                &contacts,
+                links,
+                &HoldTarget {
+                    weight: mass * GRAVITY,
+                    ..*target
+                },
+            )
+        };
+        // Rungs [0, lo) hold, [hi, len) do not.
+        let (mut lo, mut hi) = (0, HOLD_LADDER.len());
+        while lo < hi {
+            let mid = (lo + hi) / 2;
+            if holds(HOLD_LADDER[mid]) {
+                lo = mid + 1;
+            } else {
+                hi = mid;
+            }
+        }
+        lo.checked_sub(1).map_or(0.0, |i| HOLD_LADDER[i])
+    }
+
+    /// The hold test's point contacts of a candidate, and the number of
+    /// links they belong to.
+    fn hold_contacts<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        cand: &Candidate,
+    ) -> (heapless::Vec<PointContact, MAX_CONTACTS>, usize) {
         // Where the closure would put the fingers: closed on Γ from the
         // pre-grasp, not where the plan left them.
         let open = super::planner::pre_grasp_for(&model.pre_grasp, &cand.config);
@@ -200,10 +262,7 @@ impl Planner {
             }
             slots += 1;
         }
-        if contacts.is_empty() {
-            return false;
-        }
-        lift_feasible(&contacts, slots as usize, target)
+        (contacts, slots as usize)
     }
 }
 

@@ -48,8 +48,8 @@ pub use model::{
     ConfigModel, ContactKernel, ContactModel, GraspModel, LearnConfig, LearnError, point_frame,
 };
 pub use planner::{
-    Candidate, GraspError, HOLD_PENALTY, OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig,
-    PlannerWorkspace,
+    Candidate, GraspError, HOLD_FLOOR_KG, HOLD_PENALTY, OCCUPANCY_WORDS, PlanStats, Plane, Planner,
+    PlannerConfig, PlannerWorkspace,
 };
 pub use query::{QueryConfig, QueryDensity, QueryKernel};
 

@@ -63,6 +63,12 @@ const SEAT_BISECTIONS: usize = 5;
 /// one plan spread, so the test decides the ranking first.
 pub const HOLD_PENALTY: f32 = 1000.0;
 
+/// The least mass the graded hold expert ([`PlannerConfig::hold_expert`])
+/// credits a grasp with, kg: half the hold test's lightest rung, so that a
+/// grasp that holds nothing still has a finite score, below every grasp
+/// that holds something.
+pub const HOLD_FLOOR_KG: f32 = super::hold::HOLD_LADDER[0] * 0.5;
+
 /// Errors of planning (running out of storage; no grasp is not an error).
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum GraspError {
@@ -134,6 +140,15 @@ pub struct PlannerConfig {
     /// clouds' top-ranked grasp on 8 of the 14 objects, against 7 without
     /// it, and nbv's trials from 84 to 86 of 168 (README).
     pub hold_top: usize,
+    /// Weight of the graded hold expert: each judged candidate's score gains
+    /// `hold_expert · ln m`, m the largest mass of the hold test's ladder its
+    /// contacts on Γ could hold ([`Planner::hold_capacity`], at least
+    /// [`HOLD_FLOOR_KG`]; the untested ones get the floor). 0 keeps the
+    /// binary test of `hold_mass` instead; with it on, `hold_mass` only
+    /// counts the candidates that hold that much ([`PlanStats::holding`]).
+    /// Off by default: 4 on the best ten lifted fewer trials on seed 1 (nbv
+    /// 29 against 32 of 56, random 20 against 24; README, "Where we stand").
+    pub hold_expert: f32,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,
     /// Cloud points closer than this to a box face do not count as inside, m.
@@ -209,6 +224,7 @@ impl Default for PlannerConfig {
             hold_mass: 0.3,
             hold_touch: 0.01,
             hold_top: 2,
+            hold_expert: 0.0,
             sigma_config: 0.12,
             collision_margin: 0.002,
             collision_weight: 0.5,
@@ -608,10 +624,13 @@ impl Planner {
             k => k.min(n),
         };
         let up = self.cfg.table.map_or(Vec3::z(), |t| t.normal);
-        if self.cfg.hold_mass > 0.0
-            && let Some(target) = super::hold::HoldTarget::of_cloud(cloud, up, self.cfg.hold_mass)
+        let graded = self.cfg.hold_expert > 0.0 && self.cfg.hold_expert.is_finite();
+        let mass = if graded { 1.0 } else { self.cfg.hold_mass };
+        if (graded || self.cfg.hold_mass > 0.0)
+            && let Some(target) = super::hold::HoldTarget::of_cloud(cloud, up, mass)
         {
             // The hold test on the output's best candidates, in chunks.
+            let floor = self.cfg.hold_expert * libm::logf(HOLD_FLOOR_KG);
             let slots = core::mem::take(&mut ws.stage1);
             {
                 let shared: &PlannerWorkspace<'_> = ws;
@@ -621,7 +640,14 @@ impl Planner {
                     false,
                     &|c: &mut Chunk<'_>| {
                         for slot in c.slots.iter_mut() {
-                            if self.holds(model, shared, cloud, slot, &target) {
+                            if graded {
+                                let kg = self.hold_capacity(model, shared, cloud, slot, &target);
+                                if self.cfg.hold_mass > 0.0 && kg >= self.cfg.hold_mass {
+                                    c.stats.holding += 1;
+                                }
+                                slot.score +=
+                                    self.cfg.hold_expert * libm::logf(kg.max(HOLD_FLOOR_KG));
+                            } else if self.holds(model, shared, cloud, slot, &target) {
                                 c.stats.holding += 1;
                             } else {
                                 slot.score -= HOLD_PENALTY;
@@ -633,7 +659,7 @@ impl Planner {
             }
             // The untested ones cannot be said to hold.
             for slot in slots.get_mut(tested..n).unwrap_or(&mut []) {
-                slot.score -= HOLD_PENALTY;
+                slot.score += if graded { floor } else { -HOLD_PENALTY };
             }
             ws.stage1 = slots;
             sort_candidates(&mut ws.stage1[..n]);

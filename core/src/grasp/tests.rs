@@ -1160,3 +1160,94 @@ fn the_demonstrated_pinch_holds_its_own_box_at_every_contact_radius() {
         assert!(!planner.holds(&m, &ws, &cloud, &c, &heavy), "{r} m");
     }
 }
+
+#[test]
+fn hold_capacity_is_the_largest_rung_the_contacts_hold() {
+    let (m, cloud, demo) = learn(PINCH);
+    let d = Demonstration::parse(PINCH).unwrap();
+    let up = Vec3::z();
+    let planner = Planner::new(PlannerConfig {
+        table: Some(Plane {
+            normal: up,
+            offset: 0.0,
+        }),
+        ..PlannerConfig::default()
+    });
+    let mut b = Buffers::new(cloud.len(), 4096, 3000);
+    let mut ws = b.ws();
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    let mut c = Candidate::ZERO;
+    c.world_from_hand = demo;
+    c.config = d.header.grasp;
+    let target = hold::HoldTarget::of_cloud(&cloud, up, 1.0).unwrap();
+    let kg = planner.hold_capacity(&m, &ws, &cloud, &c, &target);
+    let at = |mass: f32| hold::HoldTarget::of_cloud(&cloud, up, mass).unwrap();
+    // The demonstration holds its box (0.3 kg is the hold test's mass),
+    // and not the 3 kg friction cannot carry (see the test above).
+    assert!(kg >= 0.3, "{kg} kg");
+    assert!(kg < 3.0, "{kg} kg");
+    let i = hold::HOLD_LADDER.iter().position(|&r| r == kg).unwrap();
+    // Every rung up to the capacity holds, the next does not.
+    for &r in &hold::HOLD_LADDER[..=i] {
+        assert!(planner.holds(&m, &ws, &cloud, &c, &at(r)), "{r} kg");
+    }
+    if let Some(&next) = hold::HOLD_LADDER.get(i + 1) {
+        assert!(!planner.holds(&m, &ws, &cloud, &c, &at(next)), "{next} kg");
+    }
+    // The target's own weight plays no part.
+    assert_eq!(planner.hold_capacity(&m, &ws, &cloud, &c, &at(0.05)), kg);
+    // A hand 0.5 m away touches nothing and holds nothing.
+    let mut far = c;
+    far.world_from_hand.translation.vector += Vec3::new(0.5, 0.0, 0.0);
+    assert_eq!(planner.hold_capacity(&m, &ws, &cloud, &far, &target), 0.0);
+}
+
+#[test]
+fn the_graded_hold_expert_adds_its_weight_times_ln_capacity_to_the_judged_candidates() {
+    let (m, _, _) = learn(PINCH);
+    let cloud = bar_cloud();
+    let w = 4.0f32;
+    let run = |hold_expert: f32, hold_mass: f32, hold_top: usize| {
+        let cfg = PlannerConfig {
+            hold_expert,
+            hold_mass,
+            hold_top,
+            ..bar_config()
+        };
+        plan_on_bar(&m, &cloud, cfg, |planner, ws, out, s| {
+            let target = hold::HoldTarget::of_cloud(&cloud, Vec3::z(), 1.0).unwrap();
+            let kg: Vec<f32> = out
+                .iter()
+                .map(|c| planner.hold_capacity(&m, ws, &cloud, c, &target))
+                .collect();
+            (out, s, kg)
+        })
+    };
+    let (plain, _, plain_kg) = run(0.0, 0.0, 0);
+    let k = 10;
+    // hold_mass only counts the judged candidates holding 0.1 kg.
+    let (graded, s, _) = run(w, 0.1, k);
+    assert_eq!(graded.len(), plain.len());
+    // The capacities of the plain ranking's best k (the ones judged).
+    let sorted_plain: Vec<(Candidate, f32)> = plain.iter().copied().zip(plain_kg).collect();
+    let judged: Vec<(u32, f32)> = sorted_plain[..k]
+        .iter()
+        .map(|(c, kg)| (c.origin, *kg))
+        .collect();
+    assert!(
+        judged.iter().any(|j| j.1 != judged[0].1),
+        "the judged capacities should differ: {judged:?}"
+    );
+    assert_eq!(s.holding, judged.iter().filter(|j| j.1 >= 0.1).count());
+    for c in &graded {
+        let (p, _) = sorted_plain
+            .iter()
+            .find(|(p, _)| p.origin == c.origin)
+            .unwrap();
+        let kg = judged.iter().find(|j| j.0 == c.origin).map_or(0.0, |j| j.1);
+        let want = p.score + w * libm::logf(kg.max(HOLD_FLOOR_KG));
+        assert!((c.score - want).abs() < 1e-4, "{} against {want}", c.score);
+    }
+    // Ranked by the new scores.
+    assert!(graded.windows(2).all(|p| p[0].score >= p[1].score));
+}
