@@ -71,8 +71,8 @@ pub struct EvalArgs {
     /// `run --planner`), e.g. com_sigma=0 or seat_hand=on.
     #[arg(long)]
     pub planner: Option<String>,
-    /// Grasp types every trial plans with: pinch, power or all (in that
-    /// order, as `run --type`).
+    /// Grasp types every trial plans with, in order (as `run --type`):
+    /// pinch, power, all (pinch then power) or e.g. power,pinch.
     #[arg(long = "type", default_value = "all")]
     pub grasp_type: String,
     /// Output directory.

@@ -4,7 +4,6 @@
 //! best on the true geometry.
 
 use anyhow::{Context, anyhow};
-use gazegrasp_core::grasp::GraspType;
 use gazegrasp_sim::grasp_plan::{judge_plan, judge_ranked, object_cloud, plan, scene_planner};
 use gazegrasp_sim::threads::Threads;
 use std::time::Instant;
@@ -18,7 +17,8 @@ pub struct GraspArgs {
     /// Views of Ξ to build Γ from, comma-separated indices (0..33), or `all`.
     #[arg(long, default_value = "0")]
     pub views: String,
-    /// Grasp type: pinch, power or all.
+    /// Grasp types: pinch, power, all or a comma-separated list (each is
+    /// planned; the candidates are ranked together by score).
     #[arg(long = "type", default_value = "all")]
     pub grasp_type: String,
     /// Seed of the camera noise and the planner.
@@ -62,13 +62,7 @@ fn parse_views(s: &str) -> anyhow::Result<Vec<usize>> {
 
 /// Runs the command.
 pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
-    let types: Vec<GraspType> = match args.grasp_type.as_str() {
-        "all" => GraspType::ALL.to_vec(),
-        other => vec![
-            GraspType::from_name(other)
-                .ok_or_else(|| anyhow!("unknown grasp type {other:?} (pinch, power, all)"))?,
-        ],
-    };
+    let types = super::run::parse_types(&args.grasp_type)?;
     let views = parse_views(&args.views)?;
     let scene = gazegrasp_sim::capture::load_scene(&args.scene).map_err(|e| anyhow!("{e}"))?;
     let t0 = Instant::now();

@@ -29,7 +29,8 @@ pub struct RunArgs {
     /// β: stop safety exploration when the view's u2 ≤ β.
     #[arg(long)]
     pub beta: Option<f32>,
-    /// Grasp types to plan with: pinch, power or all.
+    /// Grasp types to plan with, in order: pinch, power, all (pinch then
+    /// power) or a comma-separated order such as power,pinch.
     #[arg(long = "type", default_value = "all")]
     pub grasp_type: String,
     /// Camera noise on or off.
@@ -109,12 +110,22 @@ pub fn parse_strategy(name: &str, budget: Option<&str>) -> anyhow::Result<Strate
 
 /// Parses `pinch`, `power` or `all`.
 pub fn parse_types(s: &str) -> anyhow::Result<Vec<GraspType>> {
-    match s {
-        "all" => Ok(GraspType::ALL.to_vec()),
-        other => GraspType::from_name(other)
-            .map(|t| vec![t])
-            .ok_or_else(|| anyhow!("unknown grasp type {other:?}: use pinch, power or all")),
+    if s.trim() == "all" {
+        return Ok(GraspType::ALL.to_vec());
     }
+    let mut out = Vec::new();
+    for name in s.split(',').map(str::trim) {
+        let t = GraspType::from_name(name).ok_or_else(|| {
+            anyhow!(
+                "unknown grasp type {name:?}: use pinch, power, all or an order such as power,pinch"
+            )
+        })?;
+        if out.contains(&t) {
+            anyhow::bail!("grasp type {name:?} is given twice in {s:?}");
+        }
+        out.push(t);
+    }
+    Ok(out)
 }
 
 /// Parses `on`/`off`.
@@ -296,4 +307,23 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_types;
+    use gazegrasp_core::grasp::GraspType;
+
+    #[test]
+    fn grasp_types_parse_in_the_order_given() {
+        assert_eq!(parse_types("all").unwrap(), GraspType::ALL.to_vec());
+        assert_eq!(parse_types("pinch").unwrap(), vec![GraspType::Pinch]);
+        assert_eq!(
+            parse_types("power, pinch").unwrap(),
+            vec![GraspType::Power, GraspType::Pinch]
+        );
+        for bad in ["", "grip", "pinch,", "pinch,pinch", "all,power"] {
+            assert!(parse_types(bad).is_err(), "{bad:?}");
+        }
+    }
 }
