@@ -102,7 +102,7 @@ fn scripted_console_session() {
     }
     // ... and nothing changed.
     assert_eq!(next(), status0);
-    assert_eq!(next(), "ok alpha=0.2 beta=0.05 max_views=7");
+    assert_eq!(next(), "ok alpha=0.2 beta=0.01 max_views=7");
     // step: the head view integrated and planned on.
     let s1 = next();
     assert!(s1.starts_with("phase="), "{s1}");

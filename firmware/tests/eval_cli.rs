@@ -307,7 +307,8 @@ fn eval_scene_dir_skips_a_malformed_scene_and_sweeps_alpha() {
         2,
         "{cal}"
     );
-    for sub in ["a0.1_b0.05", "a0.5_b0.05"] {
+    // β is the default (0.01).
+    for sub in ["a0.1_b0.01", "a0.5_b0.01"] {
         for f in ["trials.csv", "table1.md", "success.svg", "summary.json"] {
             assert!(out.join(sub).join(f).is_file(), "{sub}/{f}");
         }

@@ -12,11 +12,14 @@ use gazegrasp_core::grasp::GraspType;
 use gazegrasp_firmware::trial::{TrialReport, TrialSetup, learn_models, run_trial};
 use gazegrasp_sim::scene::builtin_scene;
 
-/// The default (nbv) trial of `scene` with the trial seed `eval`'s
-/// `trials.csv` lists.
+/// The nbv trial of `scene` with the trial seed `eval`'s `trials.csv`
+/// lists, at β = 0.05: the default when these trials were found (0.01
+/// since; with it the glass2 trial takes other views and lifts after
+/// two rejections, so it no longer passes the path this test is about).
 fn nbv_trial(scene: &str, seed: u64) -> TrialReport {
     let models = learn_models(&GraspType::ALL).unwrap();
-    let setup = TrialSetup::new(builtin_scene(scene).unwrap(), seed);
+    let mut setup = TrialSetup::new(builtin_scene(scene).unwrap(), seed);
+    setup.controller.beta = 0.05;
     run_trial(&setup, &models, |_| {}).unwrap()
 }
 

@@ -56,7 +56,10 @@ pub struct ViewBudget {
 pub struct Config {
     /// α: a trajectory executes only when p_collision < α.
     pub alpha: f32,
-    /// β: safety exploration stops when the chosen view's u2 ≤ β.
+    /// β: safety exploration stops when the chosen view's u2 ≤ β. 0.01 by
+    /// default since 2026-12-22: the best of the α/β sweep (nbv 34 of 56
+    /// against 32 at 0.05, seed 1) and no worse over three seeds with both
+    /// strategies (README, "Calibration").
     pub beta: f32,
     /// CHECKSTOP's minimum number of views before a grasp may be fixed (2).
     pub min_views: u8,
@@ -83,7 +86,7 @@ impl Default for Config {
     fn default() -> Self {
         Config {
             alpha: 0.1,
-            beta: 0.05,
+            beta: 0.01,
             min_views: 2,
             max_views: 7,
             max_safety_views: 8,
