@@ -146,8 +146,9 @@ pub struct PlannerConfig {
     /// [`HOLD_FLOOR_KG`]; the untested ones get the floor). 0 keeps the
     /// binary test of `hold_mass` instead; with it on, `hold_mass` only
     /// counts the candidates that hold that much ([`PlanStats::holding`]).
-    /// Off by default: 4 on the best ten lifted fewer trials on seed 1 (nbv
-    /// 29 against 32 of 56, random 20 against 24; README, "Where we stand").
+    /// Off by default: 4 on the best ten lifted fewer trials on seed 1 at
+    /// β = 0.05 (nbv 29 against 32 of 56, random 20 against 24; README,
+    /// "Where we stood at β = 0.05").
     pub hold_expert: f32,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,

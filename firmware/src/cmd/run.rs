@@ -108,7 +108,9 @@ pub fn parse_strategy(name: &str, budget: Option<&str>) -> anyhow::Result<Strate
     })
 }
 
-/// Parses `pinch`, `power` or `all`.
+/// Parses `pinch`, `power`, `all` (pinch then power) or a comma-separated
+/// order of grasp types (`power,pinch`); an unknown or repeated name is an
+/// error.
 pub fn parse_types(s: &str) -> anyhow::Result<Vec<GraspType>> {
     if s.trim() == "all" {
         return Ok(GraspType::ALL.to_vec());
