@@ -359,6 +359,17 @@ impl TrialSetup {
                 "off" | "false" => Ok(false),
                 _ => Err(anyhow!("{key} wants on or off, got {value:?}")),
             };
+            // A finite number 0 … max, described as `what`.
+            let within = |what: &str, max: f32| -> anyhow::Result<f32> {
+                let v: f32 = value
+                    .parse()
+                    .map_err(|_| anyhow!("{key} wants {what}, got {value:?}"))?;
+                if v.is_finite() && (0.0..=max).contains(&v) {
+                    Ok(v)
+                } else {
+                    Err(anyhow!("{key} wants {what} 0 … {max}, got {value:?}"))
+                }
+            };
             let count = |max: usize| -> anyhow::Result<usize> {
                 match value.parse::<usize>() {
                     Ok(n) if n <= max => Ok(n),
@@ -376,26 +387,10 @@ impl TrialSetup {
                 "stage1_steps" => planner.stage1_steps = count(10_000)?,
                 "stage2_steps" => planner.stage2_steps = count(10_000)?,
                 "stage2_fill" => planner.stage2_fill = count(1_000_000)?,
-                "hold_mass" => {
-                    let v: f32 = value
-                        .parse()
-                        .map_err(|_| anyhow!("hold_mass wants a mass in kg, got {value:?}"))?;
-                    if !(v.is_finite() && (0.0..=100.0).contains(&v)) {
-                        anyhow::bail!("hold_mass wants a mass 0 … 100 kg, got {value:?}");
-                    }
-                    planner.hold_mass = v;
-                }
+                "hold_mass" => planner.hold_mass = within("a mass in kg", 100.0)?,
                 "hold_touch" => planner.hold_touch = metres()?,
                 "hold_top" => planner.hold_top = count(1_000_000)?,
-                "hold_expert" => {
-                    let v: f32 = value
-                        .parse()
-                        .map_err(|_| anyhow!("hold_expert wants a weight, got {value:?}"))?;
-                    if !(v.is_finite() && (0.0..=1000.0).contains(&v)) {
-                        anyhow::bail!("hold_expert wants a weight 0 … 1000, got {value:?}");
-                    }
-                    planner.hold_expert = v;
-                }
+                "hold_expert" => planner.hold_expert = within("a weight", 1000.0)?,
                 "query_samples" => {
                     let n = count(MAX_QUERY_SAMPLES)?;
                     if n == 0 {
