@@ -97,6 +97,25 @@ pub struct ActiveConfig {
     /// the two settings give the same trial whenever a later model would not
     /// have won.
     pub every_grasp_type: bool,
+    /// Execute a candidate of the planner's repair tier
+    /// ([`crate::grasp::PlannerConfig::repair`]) when no grasp type yields
+    /// one valid as annealed. Off by default: such a grasp is no grasp, and
+    /// the controller goes on looking (README, "Grasp planning").
+    pub execute_repaired: bool,
+}
+
+/// Whether the controller takes a grasp type's top candidate `top` over the
+/// best one so far: a candidate valid as annealed beats a repaired one (the
+/// planner ranks its repair tier last, so a repaired top means the type has
+/// none valid as annealed), which is taken only with `execute_repaired`;
+/// within a tier the higher score wins, the earlier type on a tie.
+pub fn takes_grasp(top: &Candidate, best: Option<&Candidate>, execute_repaired: bool) -> bool {
+    if top.repaired && !execute_repaired {
+        return false;
+    }
+    best.is_none_or(|b| {
+        (!top.repaired && b.repaired) || (top.repaired == b.repaired && top.score > b.score)
+    })
 }
 
 impl ActiveConfig {
@@ -124,6 +143,7 @@ impl ActiveConfig {
             contact_clearance: 0.01,
             sweep_step: 0.01,
             every_grasp_type: false,
+            execute_repaired: false,
         }
     }
 }
@@ -841,7 +861,7 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         // every type, keeping the best-scoring candidate).
         let mut best: Option<(usize, Candidate, usize)> = None;
         for (mi, model) in self.models.iter().enumerate() {
-            if best.is_some() && !self.cfg.every_grasp_type {
+            if best.as_ref().is_some_and(|(_, b, _)| !b.repaired) && !self.cfg.every_grasp_type {
                 // The draw the plan would have taken (`Planner::plan_forked`
                 // takes exactly one), so the stream goes on as it would.
                 let _ = rng.next_u64();
@@ -862,7 +882,11 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
                 continue;
             }
             let top = self.candidates[0];
-            if best.as_ref().is_none_or(|(_, b, _)| top.score > b.score) {
+            if takes_grasp(
+                &top,
+                best.as_ref().map(|(_, b, _)| b),
+                self.cfg.execute_repaired,
+            ) {
                 best = Some((mi, top, n));
             }
         }
@@ -1061,5 +1085,38 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         }
         self.integrated_frames = 0;
         self.degraded_frames = 0;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::takes_grasp;
+    use crate::grasp::Candidate;
+
+    fn cand(score: f32, repaired: bool) -> Candidate {
+        Candidate {
+            score,
+            repaired,
+            ..Candidate::ZERO
+        }
+    }
+
+    #[test]
+    fn a_repaired_grasp_is_taken_only_when_told_and_never_over_an_annealed_one() {
+        let (clean, repaired) = (cand(-40.0, false), cand(-10.0, true));
+        // The first type's top.
+        assert!(takes_grasp(&clean, None, false));
+        assert!(!takes_grasp(&repaired, None, false));
+        assert!(takes_grasp(&repaired, None, true));
+        // A valid-as-annealed candidate beats a repaired one whatever the
+        // scores, and a repaired one never displaces it.
+        assert!(takes_grasp(&clean, Some(&repaired), true));
+        assert!(!takes_grasp(&repaired, Some(&clean), true));
+        // Within a tier the higher score wins; a tie keeps the earlier type.
+        assert!(takes_grasp(&cand(-30.0, false), Some(&clean), false));
+        assert!(!takes_grasp(&cand(-50.0, false), Some(&clean), false));
+        assert!(!takes_grasp(&cand(-40.0, false), Some(&clean), false));
+        assert!(takes_grasp(&cand(-5.0, true), Some(&repaired), true));
+        assert!(!takes_grasp(&cand(-20.0, true), Some(&repaired), true));
     }
 }

@@ -87,6 +87,9 @@ enum BenchWhat {
         /// Stage two goes on until the output fills with valid candidates or N have been through it (the planner's `stage2_fill`; 0 = the best tenth only).
         #[arg(long, default_value_t = 0)]
         fill: usize,
+        /// Turn off the repair tier (the planner's `repair`, on by default: invalid candidates seated, ranked after the rest).
+        #[arg(long)]
+        no_repair: bool,
     },
     /// Occupancy-map integration of the box-on-table scan: projective vs ray cast vs OctoMap.
     Map(cmd::bench::BenchMapArgs),
@@ -152,6 +155,7 @@ fn main() -> std::process::ExitCode {
                     touch_fingers,
                     threads,
                     fill,
+                    no_repair,
                 } => cmd::bench_grasp::run(
                     runs,
                     json,
@@ -164,6 +168,7 @@ fn main() -> std::process::ExitCode {
                             gazegrasp_sim::threads::Threads::available().count()
                         }),
                         stage2_fill: fill,
+                        no_repair,
                     },
                 ),
             },

@@ -327,8 +327,9 @@ impl TrialSetup {
     /// `touch_fingers=on|off`, `stage1_steps=N`,
     /// `stage2_steps=N` (0 … 10 000), `stage2_fill=N` (0 … 10⁶),
     /// `hold_mass=KG` (0 … 100), `hold_touch=M`, `hold_top=N` (0 … 10⁶),
-    /// `hold_expert=W` (0 … 1000),
-    /// `query_samples=N` (1 …
+    /// `hold_expert=W` (0 … 1000), `repair=on|off`, `repair_reserve=N`
+    /// (0 … 10⁶), `execute_repaired=on|off`
+    /// ([`ActiveConfig::execute_repaired`]), `query_samples=N` (1 …
     /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them) and
     /// `every_type=on|off` (plan every grasp type and keep the best-scoring
     /// grasp: [`ActiveConfig::every_grasp_type`]). Nothing is changed when any
@@ -337,6 +338,7 @@ impl TrialSetup {
         let mut planner = self.planner;
         let mut caps = self.capacities;
         let mut every_type = self.active.every_grasp_type;
+        let mut execute_repaired = self.active.execute_repaired;
         for item in list.split(',').map(str::trim).filter(|i| !i.is_empty()) {
             let (key, value) = item
                 .split_once('=')
@@ -384,6 +386,9 @@ impl TrialSetup {
                 "seat_hand" => planner.seat_hand = on_off()?,
                 "settle_fingers" => planner.settle_fingers = on_off()?,
                 "touch_fingers" => planner.touch_fingers = on_off()?,
+                "repair" => planner.repair = on_off()?,
+                "repair_reserve" => planner.repair_reserve = count(1_000_000)?,
+                "execute_repaired" => execute_repaired = on_off()?,
                 "stage1_steps" => planner.stage1_steps = count(10_000)?,
                 "stage2_steps" => planner.stage2_steps = count(10_000)?,
                 "stage2_fill" => planner.stage2_fill = count(1_000_000)?,
@@ -401,13 +406,14 @@ impl TrialSetup {
                 }
                 "every_type" => every_type = on_off()?,
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, hold_expert, query_samples, every_type)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, repair, repair_reserve, execute_repaired, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, hold_expert, query_samples, every_type)"
                 ),
             }
         }
         self.planner = planner;
         self.capacities = caps;
         self.active.every_grasp_type = every_type;
+        self.active.execute_repaired = execute_repaired;
         Ok(())
     }
 }
@@ -1263,6 +1269,13 @@ mod tests {
         assert!(!s.active.every_grasp_type);
         s.apply_planner_options("every_type=on").unwrap();
         assert!(s.active.every_grasp_type);
+        assert!(s.planner.repair && !s.active.execute_repaired);
+        s.apply_planner_options("repair=off,repair_reserve=50,execute_repaired=on")
+            .unwrap();
+        assert!(!s.planner.repair && s.active.execute_repaired);
+        assert_eq!(s.planner.repair_reserve, 50);
+        assert!(s.apply_planner_options("execute_repaired=yes").is_err());
+        assert!(s.active.execute_repaired);
         // Fewer samples leave the workspace as it was; nothing is a no-op.
         s.apply_planner_options("query_samples=100,").unwrap();
         assert_eq!(s.capacities.query_per_link, 8192);

@@ -181,7 +181,8 @@ pub struct GraspRun {
 }
 
 /// Plans each type in `types` on `cloud` with up to `capacity` candidates per
-/// type, merges the rankings by score, and describes the best. `fork` runs the
+/// type, merges the rankings by score (the planner's repair tier after the
+/// rest), and describes the best that is not repaired. `fork` runs the
 /// planner's stages ([`crate::threads::Threads`] for the host's cores; the
 /// result does not depend on it).
 pub fn plan(
@@ -209,12 +210,15 @@ pub fn plan(
         models.push((t, m));
     }
     ranked.sort_by(|a, b| {
-        b.1.score
-            .total_cmp(&a.1.score)
+        a.1.repaired
+            .cmp(&b.1.repaired)
+            .then(b.1.score.total_cmp(&a.1.score))
             .then(a.0.cmp(&b.0))
             .then(a.1.origin.cmp(&b.1.origin))
     });
-    let chosen = match ranked.first() {
+    // The repair tier's candidates are listed, not chosen (as the
+    // controller's default, `ActiveConfig::execute_repaired`).
+    let chosen = match ranked.iter().find(|(_, c)| !c.repaired) {
         None => None,
         Some((t, c)) => {
             let m = &models.iter().find(|(mt, _)| mt == t).ok_or("model")?.1;

@@ -211,6 +211,26 @@ pub struct PlannerConfig {
     /// Off by default (with `seat_hand`, bench pinch ≈ 230 valid of 300; in
     /// trials no gain: README, "Where we stand").
     pub touch_fingers: bool,
+    /// Repair tier: a stage-two candidate that is invalid as annealed is
+    /// seated the way the hand would reach it ([`Planner::seat_hand`]) and
+    /// kept, marked [`Candidate::repaired`], when the seated hand is clear
+    /// of Γ and the table and every involved finger touches Γ; while the
+    /// output is still not full, so are the candidates further down stage
+    /// one's ranking (`repair_reserve`), seated as they stand. Repaired
+    /// candidates rank after every candidate valid as annealed (by score
+    /// within each tier), so the tier only lengthens the list: the
+    /// candidates valid as annealed, and their order, are those without it.
+    /// On by default since 2026-12-23: it fills the bench box's output
+    /// (issue 4's 300 valid candidates); the controller does not execute a
+    /// repaired candidate unless told to
+    /// ([`crate::active::ActiveConfig::execute_repaired`]). Ignored with
+    /// `seat_hand` (which seats every invalid candidate, in one tier).
+    pub repair: bool,
+    /// How many candidates past stage two (down stage one's ranking) the
+    /// repair tier's reserve may seat directly, without stage two's
+    /// annealing, while the output is not full of valid candidates; 0
+    /// keeps the tier to stage two's candidates.
+    pub repair_reserve: usize,
 }
 
 impl Default for PlannerConfig {
@@ -245,6 +265,8 @@ impl Default for PlannerConfig {
             seat_hand: false,
             com_sigma: 0.02,
             touch_fingers: false,
+            repair: true,
+            repair_reserve: 3000,
         }
     }
 }
@@ -275,6 +297,9 @@ pub struct Candidate {
     pub touching: u8,
     /// Index of the candidate in stage one (tie-breaker, provenance).
     pub origin: u32,
+    /// Seated by the repair tier (`PlannerConfig::repair`): it ranks after
+    /// every unrepaired candidate, and `touching` counts fingers.
+    pub repaired: bool,
 }
 
 impl Candidate {
@@ -293,6 +318,7 @@ impl Candidate {
         table_hits: 0,
         touching: 0,
         origin: 0,
+        repaired: false,
     };
 
     /// The grasp as a waypoint.
@@ -394,6 +420,12 @@ pub struct PlanStats {
     pub settled: usize,
     /// Invalid stage-two candidates re-seated (backed off, closed to contact).
     pub seated: usize,
+    /// Candidates the repair tier made valid ([`PlannerConfig::repair`]),
+    /// in stage two and in the reserve.
+    pub repaired: usize,
+    /// Candidates past stage two seated directly by the repair tier's
+    /// reserve (`PlannerConfig::repair_reserve`).
+    pub reserve: usize,
     /// Energy evaluations.
     pub evaluations: usize,
     /// Annealing moves accepted (the others were rejected, most of them
@@ -431,6 +463,8 @@ impl PlanStats {
             rejected_touch,
             settled,
             seated,
+            repaired,
+            reserve,
             evaluations,
             accepted,
             link_evaluations,
@@ -447,6 +481,8 @@ impl PlanStats {
         add(&mut self.rejected_touch, rejected_touch);
         add(&mut self.settled, settled);
         add(&mut self.seated, seated);
+        add(&mut self.repaired, repaired);
+        add(&mut self.reserve, reserve);
         add(&mut self.evaluations, evaluations);
         add(&mut self.accepted, accepted);
         add(&mut self.link_evaluations, link_evaluations);
@@ -526,12 +562,15 @@ impl Planner {
             self.cfg.stage1_candidates
         }
         .min(ws.stage1.len());
-        let need = self.touch_needed(model);
+        let need = Need {
+            links: self.touch_needed(model),
+            fingers: fingers_needed(model),
+        };
         let centroid = centroid(cloud);
         // The candidates' storage is lent to the chunks while the rest of the
         // workspace is shared between them.
         let slots = core::mem::take(&mut ws.stage1);
-        let (filled, n2) = {
+        let (filled, n2, n3) = {
             let shared: &PlannerWorkspace<'_> = ws;
             let filled = run_chunks(
                 fork,
@@ -596,13 +635,56 @@ impl Planner {
                 let more = (missing * n2).div_ceil(valid.max(1)) + FORK_CHUNKS;
                 next = n2.saturating_add(more).min(cap);
             }
-            (filled, n2)
+            // The repair tier's reserve: while the output is not full, the
+            // candidates further down stage one's ranking, each seated as
+            // it stands (no stage-two annealing), in rounds sized by the
+            // reserve's valid share so far.
+            let mut n3 = n2;
+            if self.cfg.repair && !self.cfg.seat_hand && valid < out.len() {
+                let cap = n2.saturating_add(self.cfg.repair_reserve).min(filled);
+                let mut found = 0;
+                let mut next = n2.saturating_add(out.len() - valid + FORK_CHUNKS).min(cap);
+                while next > n3 {
+                    run_chunks(
+                        fork,
+                        &mut slots[n3..next],
+                        false,
+                        &|c: &mut Chunk<'_>| {
+                            for slot in c.slots.iter_mut() {
+                                *slot = self.reserve(
+                                    model,
+                                    shared,
+                                    cloud,
+                                    slot,
+                                    need,
+                                    &centroid,
+                                    &mut c.stats,
+                                );
+                            }
+                        },
+                        &mut stats,
+                    );
+                    found += slots[n3..next]
+                        .iter()
+                        .filter(|c| self.is_valid(c, need))
+                        .count();
+                    n3 = next;
+                    if valid + found >= out.len() {
+                        break;
+                    }
+                    let missing = out.len() - valid - found;
+                    let more = (missing * (n3 - n2)).div_ceil(found.max(1)) + FORK_CHUNKS;
+                    next = n3.saturating_add(more).min(cap);
+                }
+            }
+            (filled, n2, n3)
         };
         ws.stage1 = slots;
         stats.stage1 = filled;
         stats.stage2 = n2;
+        stats.reserve = n3 - n2;
         let mut kept = 0;
-        for i in 0..n2 {
+        for i in 0..n3 {
             let c = ws.stage1[i];
             if self.is_valid(&c, need) {
                 ws.stage1[kept] = c;
@@ -613,7 +695,7 @@ impl Planner {
                     stats.rejected_penetration += 1;
                 } else if c.table_hits > 0 {
                     stats.rejected_table += 1;
-                } else if c.touching < need {
+                } else if c.touching < need.of(&c) {
                     stats.rejected_touch += 1;
                 }
             }
@@ -673,10 +755,10 @@ impl Planner {
 
     /// Whether a stage-two candidate is kept: no more penetrations than
     /// allowed, nothing under the table, touching Γ as `need` says, finite.
-    fn is_valid(&self, c: &Candidate, need: u8) -> bool {
+    fn is_valid(&self, c: &Candidate, need: Need) -> bool {
         c.penetrations <= self.cfg.max_penetrations
             && c.table_hits == 0
-            && c.touching >= need
+            && c.touching >= need.of(c)
             && c.score.is_finite()
             && crate::math::pose_is_finite(&c.world_from_hand)
     }
@@ -732,6 +814,7 @@ impl Planner {
             table_hits: e.table,
             touching: 0,
             origin: i as u32,
+            repaired: false,
         })
     }
 
@@ -745,7 +828,7 @@ impl Planner {
         cloud: &[SurfacePoint],
         seed: u64,
         c: &Candidate,
-        need: u8,
+        need: Need,
         centroid: &Vec3,
         stats: &mut PlanStats,
     ) -> Candidate {
@@ -778,7 +861,7 @@ impl Planner {
         };
         let (pose, q, e) = if self.cfg.seat_hand
             && (e.penetrations > self.cfg.max_penetrations
-                || self.touch_count(model, ws, cloud, &pose, &q) < need)
+                || self.touch_count(model, ws, cloud, &pose, &q) < need.links)
         {
             match self.seat_hand(model, ws, cloud, &pose, &q) {
                 Some((sp, sq)) => {
@@ -792,26 +875,101 @@ impl Planner {
         } else {
             (pose, q, e)
         };
+        let cand = self.finish(model, ws, cloud, &pose, &q, &e, centroid, c.origin, false);
+        if !self.cfg.repair || self.cfg.seat_hand || self.is_valid(&cand, need) {
+            return cand;
+        }
+        // The repair tier: seat the hand as it would reach the grasp.
+        let Some((sp, sq)) = self.seat_hand(model, ws, cloud, &pose, &q) else {
+            return cand;
+        };
+        stats.seated += 1;
+        stats.evaluations += 1;
+        let se = self.energy(model, ws, cloud, &sp, &sq, true);
+        let seated = self.finish(model, ws, cloud, &sp, &sq, &se, centroid, c.origin, true);
+        if self.is_valid(&seated, need) {
+            stats.repaired += 1;
+            seated
+        } else {
+            cand
+        }
+    }
+
+    /// A reserve candidate of the repair tier: stage-one candidate `c`
+    /// seated as it stands ([`Planner::seat_hand`]) and scored with every
+    /// expert, marked repaired; when the hand cannot be seated, `c` marked
+    /// invalid (buried).
+    #[allow(clippy::too_many_arguments)]
+    fn reserve<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        c: &Candidate,
+        need: Need,
+        centroid: &Vec3,
+        stats: &mut PlanStats,
+    ) -> Candidate {
+        let buried = Candidate {
+            penetrations: u16::MAX,
+            repaired: true,
+            ..*c
+        };
+        let Some((sp, sq)) = self.seat_hand(model, ws, cloud, &c.world_from_hand, &c.config) else {
+            return buried;
+        };
+        stats.seated += 1;
+        stats.evaluations += 1;
+        let se = self.energy(model, ws, cloud, &sp, &sq, true);
+        let seated = self.finish(model, ws, cloud, &sp, &sq, &se, centroid, c.origin, true);
+        if self.is_valid(&seated, need) {
+            stats.repaired += 1;
+        }
+        seated
+    }
+
+    /// The stage-two candidate at `pose`, `q` with energy `e`: the approach
+    /// and open-hand checks, the touch count (of fingers when `repaired`)
+    /// and the ranking score.
+    #[allow(clippy::too_many_arguments)]
+    fn finish<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+        e: &Energy,
+        centroid: &Vec3,
+        origin: u32,
+        repaired: bool,
+    ) -> Candidate {
         let (approach_hits, approach_table, open_hits) =
-            self.approach_hits(model, ws, cloud, &pose, &q);
-        let touching = self.touch_count(model, ws, cloud, &pose, &q);
+            self.approach_hits(model, ws, cloud, pose, q);
+        let (links, fingers) = self.touch_counts(model, ws, cloud, pose, q);
+        let touching = if repaired || self.cfg.touch_fingers {
+            fingers
+        } else {
+            links
+        };
         Candidate {
-            world_from_hand: pose,
-            config: q,
+            world_from_hand: *pose,
+            config: *q,
             // Links inside Γ at the grasp pose before the closure count as
             // penetrations, as the closed hand's do.
             score: e.total
                 - self.cfg.collision_weight * open_hits as f32
                 - self.cfg.approach_weight * approach_hits as f32
                 - self.cfg.table_weight * approach_table as f32
-                - self.com_penalty(model, &pose, centroid),
+                - self.com_penalty(model, pose, centroid),
             contact: e.contact,
             config_ll: e.config,
             penetrations: e.penetrations.saturating_add(open_hits),
             approach_hits,
             table_hits: e.table + approach_table,
             touching,
-            origin: c.origin,
+            origin,
+            repaired,
         }
     }
 
@@ -1210,10 +1368,7 @@ impl Planner {
     /// finger.
     pub fn touch_needed<const K: usize, const C: usize>(&self, model: &GraspModel<K, C>) -> u8 {
         if self.cfg.touch_fingers {
-            return Finger::ALL
-                .iter()
-                .filter(|f| finger_involved(model, f.index()))
-                .count() as u8;
+            return fingers_needed(model);
         }
         let n_involved = model.involved.iter().filter(|&&b| b).count() as u8;
         n_involved.div_ceil(2).max(2).min(n_involved)
@@ -1367,6 +1522,24 @@ impl Planner {
         pose: &Pose,
         q: &HandConfig,
     ) -> u8 {
+        let (links, fingers) = self.touch_counts(model, ws, cloud, pose, q);
+        if self.cfg.touch_fingers {
+            fingers
+        } else {
+            links
+        }
+    }
+
+    /// The involved links whose pad touches Γ, and the fingers with one
+    /// of them: [`Planner::touch_count`]'s two units.
+    fn touch_counts<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+    ) -> (u8, u8) {
         let pads = self.hand.pads(pose, q);
         let r = self.cfg.touch_distance;
         let mut n = 0;
@@ -1398,11 +1571,7 @@ impl Planner {
                 }
             }
         }
-        if self.cfg.touch_fingers {
-            fingers.iter().filter(|&&b| b).count() as u8
-        } else {
-            n
-        }
+        (n, fingers.iter().filter(|&&b| b).count() as u8)
     }
 
     /// The reach-to-grasp trajectory τ of a grasp: approach along the model's
@@ -1519,6 +1688,30 @@ pub fn pre_grasp_for(pre: &HandConfig, grasp: &HandConfig) -> HandConfig {
 }
 
 /// Whether any link of finger `fi` is involved in the grasp type.
+/// How much of the hand must touch Γ: `links` in the unit of
+/// [`Planner::touch_count`] for a candidate valid as annealed, `fingers` (every
+/// involved finger) for a repaired one.
+#[derive(Clone, Copy, Debug)]
+struct Need {
+    links: u8,
+    fingers: u8,
+}
+
+impl Need {
+    /// The count `c.touching` must reach.
+    fn of(&self, c: &Candidate) -> u8 {
+        if c.repaired { self.fingers } else { self.links }
+    }
+}
+
+/// The fingers with an involved link.
+fn fingers_needed<const K: usize, const C: usize>(model: &GraspModel<K, C>) -> u8 {
+    Finger::ALL
+        .iter()
+        .filter(|f| finger_involved(model, f.index()))
+        .count() as u8
+}
+
 fn finger_involved<const K: usize, const C: usize>(model: &GraspModel<K, C>, fi: usize) -> bool {
     (0..3).any(|k| model.involved.get(1 + 3 * fi + k).copied().unwrap_or(false))
 }
@@ -1555,5 +1748,10 @@ pub(super) fn centroid(cloud: &[SurfacePoint]) -> Vec3 {
 /// Sorts by score, best first; ties by stage-one index (a total order, so the
 /// result is deterministic).
 fn sort_candidates(c: &mut [Candidate]) {
-    c.sort_unstable_by(|a, b| b.score.total_cmp(&a.score).then(a.origin.cmp(&b.origin)));
+    c.sort_unstable_by(|a, b| {
+        a.repaired
+            .cmp(&b.repaired)
+            .then(b.score.total_cmp(&a.score))
+            .then(a.origin.cmp(&b.origin))
+    });
 }

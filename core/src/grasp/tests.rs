@@ -734,6 +734,8 @@ fn bar_config() -> PlannerConfig {
         // hold test's own sets its mass.
         hold_mass: 0.0,
         hold_top: 0,
+        // Nor the repair tier: its own test turns it on.
+        repair: false,
         ..PlannerConfig::default()
     }
 }
@@ -1250,4 +1252,104 @@ fn the_graded_hold_expert_adds_its_weight_times_ln_capacity_to_the_judged_candid
     }
     // Ranked by the new scores.
     assert!(graded.windows(2).all(|p| p[0].score >= p[1].score));
+}
+
+#[test]
+fn the_repair_tier_only_adds_seated_valid_candidates_after_the_annealed_ones() {
+    let (m, _, _) = learn(PINCH);
+    let cloud = bar_cloud();
+    let hand = crate::hand::HandModel::default();
+    let fingers = Planner::new(PlannerConfig {
+        touch_fingers: true,
+        ..bar_config()
+    });
+    let (plain, s0) = plan_on_bar(&m, &cloud, bar_config(), |_, _, out, s| (out, s));
+    assert!(!bar_config().repair && PlannerConfig::default().repair);
+    assert!(plain.iter().all(|c| !c.repaired));
+    assert_eq!(s0.repaired, 0);
+    assert!(s0.valid < 60, "{}", s0.valid);
+    // The tier on stage two's candidates only, then with the reserve.
+    let (stage_two_only, s_two) = plan_on_bar(
+        &m,
+        &cloud,
+        PlannerConfig {
+            repair: true,
+            repair_reserve: 0,
+            ..bar_config()
+        },
+        |_, _, out, s| (out, s),
+    );
+    assert_eq!(s_two.reserve, 0);
+    let cfg = PlannerConfig {
+        repair: true,
+        ..bar_config()
+    };
+    let margin = cfg.collision_margin;
+    let max = cfg.max_penetrations as usize;
+    let (tiered, s1) = plan_on_bar(&m, &cloud, cfg, |_, ws, out, s| {
+        // Every repaired candidate is valid by the finger rule, checked
+        // afresh on the cloud: each involved finger touches it, the closed
+        // hand holds no more points than allowed, nothing under the table.
+        for c in out.iter().filter(|c| c.repaired) {
+            assert_eq!(
+                fingers.touch_count(&m, ws, &cloud, &c.world_from_hand, &c.config),
+                c.touching
+            );
+            assert!(c.touching >= fingers.touch_needed(&m), "{c:?}");
+            let boxes = hand.collision_boxes(&c.world_from_hand, &c.config);
+            assert!(points_in(&cloud, &boxes, margin) <= max, "{c:?}");
+            assert!(c.penetrations as usize <= max && c.table_hits == 0);
+        }
+        (out, s)
+    });
+    // The repairs are more candidates, not other ones: the candidates valid
+    // as annealed come first, exactly as without the tier, then the
+    // repaired ones, each tier by score.
+    assert!(s1.repaired > 0, "{s1:?}");
+    assert_eq!(s1.stage2, s0.stage2);
+    assert!(s_two.valid > s0.valid, "{s_two:?}");
+    // The reserve goes on down stage one's ranking while the output is not
+    // full (or stage one runs out), and lengthens the list further.
+    assert!(s1.reserve > 0, "{s1:?}");
+    assert!(
+        s1.valid == 60 || s1.stage2 + s1.reserve == s1.stage1,
+        "{s1:?}"
+    );
+    assert!(s1.valid > s_two.valid, "{} vs {}", s1.valid, s_two.valid);
+    // Reserve candidates rank among the repaired ones by score: the list
+    // with the reserve holds every candidate of the one without it that
+    // scores above its own last repaired one.
+    let last = tiered.last().map_or(f32::INFINITY, |c| c.score);
+    for c in stage_two_only
+        .iter()
+        .filter(|c| !c.repaired || c.score > last)
+    {
+        assert!(tiered.contains(c), "{} lost", c.origin);
+    }
+    assert!(
+        tiered.len() > plain.len(),
+        "{} vs {}",
+        tiered.len(),
+        plain.len()
+    );
+    assert_eq!(&tiered[..plain.len()], &plain[..]);
+    assert!(tiered[plain.len()..].iter().all(|c| c.repaired));
+    assert!(
+        tiered
+            .windows(2)
+            .all(|w| w[0].repaired != w[1].repaired || w[0].score >= w[1].score)
+    );
+    // With the hand seated for every invalid candidate (`seat_hand`) the tier
+    // is off: one tier, as before.
+    let (seated, _) = plan_on_bar(
+        &m,
+        &cloud,
+        PlannerConfig {
+            repair: true,
+            seat_hand: true,
+            ..bar_config()
+        },
+        |_, _, out, s| (out, s),
+    );
+    assert!(seated.iter().all(|c| !c.repaired));
 }

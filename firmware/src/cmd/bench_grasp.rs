@@ -39,6 +39,9 @@ pub struct GraspBench {
     /// Valid candidates of each run, in run order (run r plans with seed r;
     /// the count varies with the seed).
     pub valid_per_run: Vec<usize>,
+    /// Of each run's valid candidates, those of the planner's repair tier
+    /// (seated, ranked after the rest; `PlannerConfig::repair`).
+    pub repaired_per_run: Vec<usize>,
     /// Fastest run, ms.
     pub min_ms: f64,
     /// Runs.
@@ -56,7 +59,7 @@ pub fn bench_cloud() -> Vec<gazegrasp_core::surface::SurfacePoint> {
     c
 }
 
-/// The planner options the benchmark can turn on (all off: the defaults).
+/// The planner options the benchmark can change (all false or 0: the defaults).
 #[derive(Clone, Copy, Debug, Default)]
 pub struct Options {
     /// `PlannerConfig::back_reach`, m.
@@ -71,6 +74,8 @@ pub struct Options {
     pub threads: usize,
     /// `PlannerConfig::stage2_fill` (0: the best tenth only).
     pub stage2_fill: usize,
+    /// `PlannerConfig::repair` off (it is on by default).
+    pub no_repair: bool,
 }
 
 /// Measures each grasp type `runs` times, with the default planner but for
@@ -87,6 +92,7 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
         seat_hand: opt.seat,
         touch_fingers: opt.touch_fingers,
         stage2_fill: opt.stage2_fill,
+        repair: !opt.no_repair,
         ..PlannerConfig::default()
     });
     let threads = Threads::new(opt.threads);
@@ -98,6 +104,7 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
         let mut cpu = Vec::new();
         let mut last = None;
         let mut valid_per_run = Vec::new();
+        let mut repaired_per_run = Vec::new();
         for r in 0..runs.max(1) {
             let mut ws = bufs.workspace();
             let mut cands = vec![Candidate::ZERO; 300];
@@ -114,6 +121,7 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
             times.push(t0.elapsed().as_secs_f64() * 1e3);
             cpu.push(c0.elapsed().as_secs_f64() * 1e3);
             valid_per_run.push(s.valid);
+            repaired_per_run.push(cands[..s.candidates].iter().filter(|c| c.repaired).count());
             last = Some(s);
         }
         times.sort_by(f64::total_cmp);
@@ -130,6 +138,7 @@ pub fn measure(runs: usize, opt: Options) -> anyhow::Result<Vec<GraspBench>> {
             threads: threads.count(),
             valid: s.valid,
             valid_per_run,
+            repaired_per_run,
             stats: s,
             min_ms: times[0],
             runs: times.len(),
@@ -152,12 +161,13 @@ pub fn run(runs: usize, json: bool, opt: Options) -> anyhow::Result<()> {
             outln!("{}", serde_json::to_string(r)?);
         } else {
             outln!(
-                "grasp planning ({}): {} points, {} ranked candidates ({} valid; valid per seed {:?}; {} in stage one, {} evaluations): median {:.1} ms wall, {:.1} ms CPU on {} thread(s), min {:.1} ms wall over {} runs (target < 1000 ms)",
+                "grasp planning ({}): {} points, {} ranked candidates ({} valid; valid per seed {:?}, of them repaired {:?}; {} in stage one, {} evaluations): median {:.1} ms wall, {:.1} ms CPU on {} thread(s), min {:.1} ms wall over {} runs (target < 1000 ms)",
                 r.grasp_type,
                 r.cloud_points,
                 r.candidates,
                 r.valid,
                 r.valid_per_run,
+                r.repaired_per_run,
                 r.stage1,
                 r.evaluations,
                 r.plan_ms,
@@ -168,14 +178,16 @@ pub fn run(runs: usize, json: bool, opt: Options) -> anyhow::Result<()> {
             );
             let s = &r.stats;
             outln!(
-                "  stage two {}: invalid {} (penetration {}, table {}, too few links touching {}; fingers settled on the cloud {}, hands re-seated {}); moves accepted {}, link densities evaluated {}",
+                "  stage two {} and the repair tier's reserve {}: invalid {} (penetration {}, table {}, too few links touching {}; fingers settled on the cloud {}, hands re-seated {}, repaired {}); moves accepted {}, link densities evaluated {}",
                 s.stage2,
+                s.reserve,
                 s.rejected,
                 s.rejected_penetration,
                 s.rejected_table,
                 s.rejected_touch,
                 s.settled,
                 s.seated,
+                s.repaired,
                 s.accepted,
                 s.link_evaluations
             );
