@@ -122,7 +122,8 @@ pub struct GraspReport {
     pub score: f32,
     /// Number of contacts in Ω.
     pub contacts: u16,
-    /// Ranked candidates the planner produced.
+    /// Ranked candidates the planner produced (of the chosen type; the
+    /// repair tier's included, `Candidate::repaired`).
     pub candidates: u16,
 }
 

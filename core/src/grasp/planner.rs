@@ -17,6 +17,11 @@
 //!    that penetrate the cloud, dip under the table, or touch the cloud with
 //!    fewer than half their involved links are dropped: an empty result (no
 //!    grasp) is a normal outcome.
+//! 5. The repair tier (ours; [`PlannerConfig::repair`], on by default): the
+//!    dropped candidates seated as the hand would reach them, and while the
+//!    output is not full, further stage-one candidates seated as they
+//!    stand, kept when clear with every involved finger on Γ, and ranked
+//!    after all of step 4's.
 //!
 //! Every random draw comes from the [`Prng`] passed in; each candidate uses its
 //! own derived stream, so results do not depend on evaluation order.
@@ -214,7 +219,8 @@ pub struct PlannerConfig {
     /// Repair tier: a stage-two candidate that is invalid as annealed is
     /// seated the way the hand would reach it ([`Planner::seat_hand`]) and
     /// kept, marked [`Candidate::repaired`], when the seated hand is clear
-    /// of Γ and the table and every involved finger touches Γ; while the
+    /// of Γ and the table and every involved finger touches Γ (else its
+    /// stage-one pose is seated and kept so); while the
     /// output is still not full, so are the candidates further down stage
     /// one's ranking (`repair_reserve`), seated as they stand. Repaired
     /// candidates rank after every candidate valid as annealed (by score
@@ -881,7 +887,12 @@ impl Planner {
         }
         // The repair tier: seat the hand as it would reach the grasp.
         let Some((sp, sq)) = self.seat_hand(model, ws, cloud, &pose, &q) else {
-            return cand;
+            let second = self.reserve(model, ws, cloud, c, need, centroid, stats);
+            return if self.is_valid(&second, need) {
+                second
+            } else {
+                cand
+            };
         };
         stats.seated += 1;
         stats.evaluations += 1;
@@ -889,7 +900,12 @@ impl Planner {
         let seated = self.finish(model, ws, cloud, &sp, &sq, &se, centroid, c.origin, true);
         if self.is_valid(&seated, need) {
             stats.repaired += 1;
-            seated
+            return seated;
+        }
+        // Else its stage-one pose, seated as the reserve would seat it.
+        let second = self.reserve(model, ws, cloud, c, need, centroid, stats);
+        if self.is_valid(&second, need) {
+            second
         } else {
             cand
         }

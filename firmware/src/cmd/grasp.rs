@@ -105,12 +105,22 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             "the scene has no object to judge".to_string(),
         ),
     };
-    let score = run.ranked.first().map(|(_, c)| c.score);
+    let score = run.chosen.as_ref().map(|(_, p)| p.candidate.score);
     let ranked = if args.judge_all {
         Some(judge_ranked(&planner, &scene, &cloud, &run.ranked).map_err(anyhow::Error::msg)?)
     } else {
         None
     };
+    // The repair tier's candidates (ranked last, never chosen) and how many
+    // of them the judge lifts.
+    let repaired = run.ranked.iter().filter(|(_, c)| c.repaired).count();
+    let repaired_lift = ranked.as_ref().map(|r| {
+        run.ranked
+            .iter()
+            .zip(&r.verdicts)
+            .filter(|((_, c), v)| c.repaired && **v == "success")
+            .count()
+    });
     if !args.json {
         outln!(
             "scene {} views {:?}: Γ has {} points ({:.0} ms)",
@@ -133,9 +143,10 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             );
         }
         outln!(
-            "  planning {:.0} ms, {} candidates in all",
+            "  planning {:.0} ms, {} candidates in all ({} of the repair tier, ranked last)",
             plan_ms,
-            run.ranked.len()
+            run.ranked.len(),
+            repaired
         );
         let top: Vec<String> = run
             .ranked
@@ -183,6 +194,13 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
                     .map_or_else(|| "none".to_string(), |i| i.to_string()),
                 r.success_in_top(10)
             );
+            outln!(
+                "  of them valid as annealed: {} of {} lift; repaired: {} of {}",
+                r.count("success") - repaired_lift.unwrap_or(0),
+                n - repaired,
+                repaired_lift.unwrap_or(0),
+                repaired
+            );
         }
     }
     if let (Some(path), Some((t, p))) = (&args.out, &run.chosen) {
@@ -207,6 +225,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             "views": views,
             "cloud_points": cloud.len(),
             "candidates": run.ranked.len(),
+            "repaired": repaired,
             "plan_ms": plan_ms,
             "cloud_ms": cloud_ms,
             "score": score,
@@ -225,6 +244,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
                     "no_contact": r.count("no_contact"),
                     "first_success_rank": r.first_success(),
                     "top10_success": r.success_in_top(10),
+                    "repaired_success": repaired_lift,
                 }),
             );
         }
