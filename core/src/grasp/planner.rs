@@ -570,7 +570,8 @@ impl Planner {
         .min(ws.stage1.len());
         let need = Need {
             links: self.touch_needed(model),
-            fingers: fingers_needed(model),
+            // A model without an involved finger repairs nothing.
+            fingers: fingers_needed(model).max(1),
         };
         let centroid = centroid(cloud);
         // The candidates' storage is lent to the chunks while the rest of the
@@ -1703,7 +1704,6 @@ pub fn pre_grasp_for(pre: &HandConfig, grasp: &HandConfig) -> HandConfig {
     p.clamped()
 }
 
-/// Whether any link of finger `fi` is involved in the grasp type.
 /// How much of the hand must touch Γ: `links` in the unit of
 /// [`Planner::touch_count`] for a candidate valid as annealed, `fingers` (every
 /// involved finger) for a repaired one.
@@ -1728,6 +1728,7 @@ fn fingers_needed<const K: usize, const C: usize>(model: &GraspModel<K, C>) -> u
         .count() as u8
 }
 
+/// Whether any link of finger `fi` is involved in the grasp type.
 fn finger_involved<const K: usize, const C: usize>(model: &GraspModel<K, C>, fi: usize) -> bool {
     (0..3).any(|k| model.involved.get(1 + 3 * fi + k).copied().unwrap_or(false))
 }
