@@ -886,36 +886,20 @@ impl Planner {
         if !self.cfg.repair || self.cfg.seat_hand || self.is_valid(&cand, need) {
             return cand;
         }
-        // The repair tier: seat the hand as it would reach the grasp.
-        let Some((sp, sq)) = self.seat_hand(model, ws, cloud, &pose, &q) else {
-            let second = self.reserve(model, ws, cloud, c, need, centroid, stats);
-            return if self.is_valid(&second, need) {
-                second
-            } else {
-                cand
-            };
-        };
-        stats.seated += 1;
-        stats.evaluations += 1;
-        let se = self.energy(model, ws, cloud, &sp, &sq, true);
-        let seated = self.finish(model, ws, cloud, &sp, &sq, &se, centroid, c.origin, true);
-        if self.is_valid(&seated, need) {
-            stats.repaired += 1;
-            return seated;
-        }
-        // Else its stage-one pose, seated as the reserve would seat it.
-        let second = self.reserve(model, ws, cloud, c, need, centroid, stats);
-        if self.is_valid(&second, need) {
-            second
-        } else {
-            cand
-        }
+        // The repair tier: seat the hand as it would reach the grasp, else
+        // from its stage-one pose, as the reserve would seat it.
+        self.seat_repaired(model, ws, cloud, &pose, &q, c.origin, need, centroid, stats)
+            .filter(|s| self.is_valid(s, need))
+            .or_else(|| {
+                Some(self.reserve(model, ws, cloud, c, need, centroid, stats))
+                    .filter(|s| self.is_valid(s, need))
+            })
+            .unwrap_or(cand)
     }
 
     /// A reserve candidate of the repair tier: stage-one candidate `c`
-    /// seated as it stands ([`Planner::seat_hand`]) and scored with every
-    /// expert, marked repaired; when the hand cannot be seated, `c` marked
-    /// invalid (buried).
+    /// seated as it stands ([`Planner::seat_repaired`]); when the hand
+    /// cannot be seated, `c` marked repaired and invalid (buried).
     #[allow(clippy::too_many_arguments)]
     fn reserve<const K: usize, const C: usize>(
         &self,
@@ -927,22 +911,50 @@ impl Planner {
         centroid: &Vec3,
         stats: &mut PlanStats,
     ) -> Candidate {
-        let buried = Candidate {
+        let seated = self.seat_repaired(
+            model,
+            ws,
+            cloud,
+            &c.world_from_hand,
+            &c.config,
+            c.origin,
+            need,
+            centroid,
+            stats,
+        );
+        seated.unwrap_or(Candidate {
             penetrations: u16::MAX,
             repaired: true,
             ..*c
-        };
-        let Some((sp, sq)) = self.seat_hand(model, ws, cloud, &c.world_from_hand, &c.config) else {
-            return buried;
-        };
+        })
+    }
+
+    /// The hand at `pose`, `q` seated as it would reach it
+    /// ([`Planner::seat_hand`]) and scored with every expert, marked
+    /// repaired (valid or not; the valid ones counted in `stats.repaired`);
+    /// `None` when it cannot be seated.
+    #[allow(clippy::too_many_arguments)]
+    fn seat_repaired<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        pose: &Pose,
+        q: &HandConfig,
+        origin: u32,
+        need: Need,
+        centroid: &Vec3,
+        stats: &mut PlanStats,
+    ) -> Option<Candidate> {
+        let (sp, sq) = self.seat_hand(model, ws, cloud, pose, q)?;
         stats.seated += 1;
         stats.evaluations += 1;
         let se = self.energy(model, ws, cloud, &sp, &sq, true);
-        let seated = self.finish(model, ws, cloud, &sp, &sq, &se, centroid, c.origin, true);
+        let seated = self.finish(model, ws, cloud, &sp, &sq, &se, centroid, origin, true);
         if self.is_valid(&seated, need) {
             stats.repaired += 1;
         }
-        seated
+        Some(seated)
     }
 
     /// The stage-two candidate at `pose`, `q` with energy `e`: the approach
