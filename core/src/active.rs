@@ -1022,6 +1022,16 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         result
     }
 
+    fn collision_log(&mut self, id: GraspId) -> Result<f64, BackendError> {
+        let cells = core::mem::take(&mut self.block);
+        let result = self.slot(id).and_then(|plan| {
+            self.build_swept_block(plan, &mut *cells, 1)
+                .map(|block| self.cfg.collision.kappa(block.marked_logodds()).kappa)
+        });
+        self.block = cells;
+        result
+    }
+
     fn map_stats(&self) -> MapStats {
         MapStats {
             nodes: self.octree.num_nodes() as u32,

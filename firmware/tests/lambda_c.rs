@@ -47,3 +47,58 @@ fn a_path_whose_unplanned_link_skims_the_seen_surface_is_not_executed() {
     assert_ne!(r.verdict, "collision", "{}", r.reason);
     assert!(!r.reason.contains("hit the object"), "{}", r.reason);
 }
+
+/// τ* = argmin p(τ|Λ) is taken as argmax κ = ln(1 − p), which does not
+/// saturate. `eval`'s coke trial 0 of seed 3 (nbv) chooses between plans
+/// whose paths cross thousands of unseen voxels: p = 1.0 in f32 for all of
+/// them, so each tie went to the earliest plan (at the first choice that is
+/// also the one with the larger κ; at later ones it was not), and all five
+/// chosen paths were rejected (all_rejected). Now the plan with the largest
+/// κ is chosen, and the trial executes a path.
+#[test]
+fn plans_whose_p_rounds_to_one_are_told_apart_by_kappa() {
+    use gazegrasp_core::controller::{Backend, Event};
+    use gazegrasp_firmware::trial::{HostStorage, NoObserver, Progress, SimDevices, Trial};
+
+    let models = learn_models(&GraspType::ALL).unwrap();
+    let setup = TrialSetup::new(builtin_scene("coke").unwrap(), 7_614_722_893_971_551_043);
+    let mut storage = HostStorage::new(&setup.capacities, setup.pixels());
+    let observer = std::cell::RefCell::new(NoObserver);
+    let mut devices = SimDevices::new(Default::default(), &observer);
+    let mut trial = Trial::new(&setup, &models, &mut storage, &mut devices).unwrap();
+    let mut chosen = None;
+    while chosen.is_none() {
+        let progress = trial
+            .advance(&mut |e| {
+                if let Event::Chosen { grasp, p_collision } = e.event {
+                    chosen = Some((grasp, p_collision));
+                }
+            })
+            .unwrap();
+        assert_ne!(progress, Progress::Ended, "the trial ended before a choice");
+    }
+    let (grasp, p_chosen) = chosen.unwrap();
+    let plans: Vec<_> = trial.controller().state().trajectories.to_vec();
+    assert!(plans.len() >= 2, "{plans:?}");
+    let backend = trial.runner_mut().controller_mut().backend_mut();
+    let mut kappas = Vec::new();
+    for &g in &plans {
+        let k = backend.collision_log(g).unwrap();
+        let p = backend.p_collision(g).unwrap();
+        // The same κ as p's, unrounded.
+        assert_eq!(p, (1.0 - k.exp()) as f32, "{g:?}: κ {k}, p {p}");
+        assert!(k.is_finite() && k < -17.0, "{g:?}: κ {k}");
+        assert_eq!(p, 1.0);
+        kappas.push((g, k));
+    }
+    assert_eq!(p_chosen, 1.0);
+    let best = kappas.iter().max_by(|a, b| a.1.total_cmp(&b.1)).unwrap();
+    assert_eq!(grasp, best.0, "{kappas:?}");
+    assert!(
+        kappas.iter().filter(|(_, k)| *k == best.1).count() == 1,
+        "{kappas:?}"
+    );
+    while trial.advance(&mut |_| {}).unwrap() != Progress::Ended {}
+    let report = trial.finish().unwrap();
+    assert_ne!(report.verdict, "all_rejected", "{}", report.reason);
+}

@@ -232,6 +232,20 @@ pub trait Backend {
     /// p(τ | Λ) = p_collision of Eq 15 for the grasp's trajectory.
     fn p_collision(&mut self, id: GraspId) -> Result<f32, BackendError>;
 
+    /// κ of Eq 16, ln(1 − p(τ | Λ)) ≤ 0, for the grasp's trajectory: the
+    /// order of [`Backend::p_collision`] without its saturation, so that
+    /// trajectories whose p rounds to 1.0 in `f32` (κ below ≈ −17: a few
+    /// dozen unseen voxels on the path) still compare. By default derived
+    /// from `p_collision` (−∞ at p = 1, so those all tie).
+    fn collision_log(&mut self, id: GraspId) -> Result<f64, BackendError> {
+        let p = self.p_collision(id)?;
+        Ok(if p.is_finite() {
+            libm::log(1.0 - (p as f64).clamp(0.0, 1.0))
+        } else {
+            f64::NEG_INFINITY
+        })
+    }
+
     /// Map and cloud statistics.
     fn map_stats(&self) -> MapStats;
 

@@ -955,25 +955,37 @@ impl<B: Backend> Controller<B> {
             self.fail(reason);
             return;
         }
-        let mut best: Option<(GraspId, f32)> = None;
+        // argmin p ⇔ argmax κ = ln(1 − p). κ does not saturate where p
+        // rounds to 1.0 in f32, so paths that are all but certain to collide
+        // still rank, by how many of their voxels are unseen or occupied;
+        // ties (p = 0 most often) go to the earliest plan.
+        let mut best: Option<(GraspId, f64)> = None;
         for i in 0..self.state.trajectories.len() {
             let g = self.state.trajectories[i];
-            let p = match self.backend.p_collision(g) {
-                Ok(p) if p.is_finite() => p,
-                Ok(_) => 1.0,
+            let k = match self.backend.collision_log(g) {
+                Ok(k) if !k.is_nan() => k,
+                Ok(_) => f64::NEG_INFINITY,
                 Err(e) => {
                     self.fail_backend(e);
                     return;
                 }
             };
             match best {
-                Some((_, b)) if p >= b => {}
-                _ => best = Some((g, p)),
+                Some((_, b)) if k <= b => {}
+                _ => best = Some((g, k)),
             }
         }
-        let Some((g, p)) = best else {
+        let Some((g, _)) = best else {
             self.fail(FailReason::NoGrasp);
             return;
+        };
+        let p = match self.backend.p_collision(g) {
+            Ok(p) if p.is_finite() => p,
+            Ok(_) => 1.0,
+            Err(e) => {
+                self.fail_backend(e);
+                return;
+            }
         };
         self.state.chosen = Some(g);
         self.state.p_collision = Some(p);

@@ -38,6 +38,8 @@ struct Fake {
     utility_error: Option<BackendError>,
     /// Every `p_collision` call fails with this.
     p_error: Option<BackendError>,
+    /// κ of each grasp (by id) where given; else derived from p.
+    kappa: Vec<f64>,
 }
 
 impl Fake {
@@ -65,6 +67,7 @@ impl Fake {
             utility_calls: Vec::new(),
             utility_error: None,
             p_error: None,
+            kappa: Vec::new(),
         }
     }
 
@@ -158,6 +161,13 @@ impl Backend for Fake {
             return Err(e);
         }
         Ok(self.p_of(id.0))
+    }
+    fn collision_log(&mut self, id: GraspId) -> Result<f64, BackendError> {
+        let p = self.p_collision(id)?;
+        Ok(match self.kappa.get(id.0 as usize) {
+            Some(&k) => k,
+            None => libm::log(1.0 - p as f64),
+        })
     }
     fn map_stats(&self) -> MapStats {
         MapStats::default()
@@ -323,6 +333,39 @@ fn nbv_happy_path_follows_algorithm_5() {
     for (i, e) in trace.iter().enumerate() {
         assert_eq!(e.seq as usize, i);
     }
+}
+
+/// τ* = argmin p(τ|Λ) is taken as argmax κ = ln(1 − p): two paths whose p
+/// both round to 1.0 in f32 (the first plans of a trial, through unseen
+/// space) are told apart by κ, and equal κ goes to the earlier plan.
+#[test]
+fn paths_whose_p_rounds_to_one_are_ranked_by_kappa() {
+    let first_chosen = |kappa: Vec<f64>| {
+        let mut fake = Fake::new(34);
+        fake.p_initial = std::vec![1.0; 64];
+        fake.p_step = 0.0;
+        fake.kappa = kappa;
+        let config = Config {
+            alpha: 0.2,
+            beta: 0.05,
+            ..Config::default()
+        };
+        let mut c = ctrl(fake, config);
+        let trace = drive(&mut c, &mut Faults::default());
+        events(&trace)
+            .into_iter()
+            .find_map(|e| match e {
+                Event::Chosen { grasp, p_collision } => Some((grasp, p_collision)),
+                _ => None,
+            })
+            .unwrap()
+    };
+    // Grasp 1 (found a view later) has fewer unseen voxels on its path.
+    assert_eq!(first_chosen(std::vec![-80.0, -30.0]), (GraspId(1), 1.0));
+    assert_eq!(first_chosen(std::vec![-30.0, -80.0]), (GraspId(0), 1.0));
+    // A tie keeps the earlier plan, as p's own order did.
+    assert_eq!(first_chosen(std::vec![-30.0, -30.0]), (GraspId(0), 1.0));
+    assert_eq!(first_chosen(Vec::new()), (GraspId(0), 1.0));
 }
 
 #[test]
