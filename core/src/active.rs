@@ -46,7 +46,7 @@ use crate::math::{Aabb, Pose, Vec3, pose_is_finite};
 use crate::nbv::contact;
 use crate::nbv::gain::{GainTable, SensorModel};
 use crate::nbv::grid::{Cell, UNKNOWN, VirtualCamera, VoxelBlock, ZEntry, quantise};
-use crate::nbv::safety::CollisionModel;
+use crate::nbv::safety::{CollisionModel, Kappa};
 use crate::octree::{Node, Octree, OctreeConfig, ProjectiveIntegrator, ScanOptions};
 use crate::perception::{
     self, CloudPoint, ClusterConfig, FeatureConfig, IndexEntry, Label, ObjectCloud,
@@ -737,6 +737,17 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
 
 impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
     /// u2 over the visible part of Λc(τ) for every candidate view (Eq 17).
+    /// κ (Eq 16) over Λc, the voxels grasp `id`'s path sweeps.
+    fn path_kappa(&mut self, id: GraspId) -> Result<Kappa, BackendError> {
+        let cells = core::mem::take(&mut self.block);
+        let result = self.slot(id).and_then(|plan| {
+            self.build_swept_block(plan, &mut *cells, 1)
+                .map(|block| self.cfg.collision.kappa(block.marked_logodds()))
+        });
+        self.block = cells;
+        result
+    }
+
     fn safety_gains(
         &self,
         g: GraspId,
@@ -1009,27 +1020,11 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
     }
 
     fn p_collision(&mut self, id: GraspId) -> Result<f32, BackendError> {
-        let cells = core::mem::take(&mut self.block);
-        let result = self.slot(id).and_then(|plan| {
-            self.build_swept_block(plan, &mut *cells, 1).map(|block| {
-                self.cfg
-                    .collision
-                    .kappa(block.marked_logodds())
-                    .p_collision()
-            })
-        });
-        self.block = cells;
-        result
+        self.path_kappa(id).map(|k| k.p_collision())
     }
 
     fn collision_log(&mut self, id: GraspId) -> Result<f64, BackendError> {
-        let cells = core::mem::take(&mut self.block);
-        let result = self.slot(id).and_then(|plan| {
-            self.build_swept_block(plan, &mut *cells, 1)
-                .map(|block| self.cfg.collision.kappa(block.marked_logodds()).kappa)
-        });
-        self.block = cells;
-        result
+        self.path_kappa(id).map(|k| k.kappa)
     }
 
     fn map_stats(&self) -> MapStats {
