@@ -102,3 +102,16 @@ fn plans_whose_p_rounds_to_one_are_told_apart_by_kappa() {
     let report = trial.finish().unwrap();
     assert_ne!(report.verdict, "all_rejected", "{}", report.reason);
 }
+
+/// A trial may cycle back seven times (`Config::max_rejections`; four until
+/// 2026-12-23). `eval`'s coke trial 1 of seed 4 (nbv) ran out of cycles at
+/// four — all five chosen paths rejected — and lifts on its sixth plan.
+#[test]
+fn a_trial_that_needs_five_rejections_still_executes() {
+    let models = learn_models(&GraspType::ALL).unwrap();
+    let setup = TrialSetup::new(builtin_scene("coke").unwrap(), 33_819_905_691_889_319);
+    let r = run_trial(&setup, &models, |_| {}).unwrap();
+    assert_ne!(r.verdict, "all_rejected", "{}", r.reason);
+    assert!(r.summary.rejections > 4, "{:?}", r.summary);
+    assert!(r.summary.rejections <= setup.controller.max_rejections);
+}

@@ -68,7 +68,10 @@ pub struct Config {
     /// Upper bound on safety views per safety phase (a guard; the paper's stop
     /// rule is β).
     pub max_safety_views: u8,
-    /// Upper bound on reject cycles before the trial fails.
+    /// Upper bound on reject cycles before the trial fails (7 since
+    /// 2026-12-23; 4 before: over five evaluation seeds, 4 of the 9 nbv
+    /// trials that ran out of cycles lift with the three more, 4 slip and 1
+    /// still runs out; README, "Where we stand").
     pub max_rejections: u8,
     /// The view-selection strategy.
     pub strategy: Strategy,
@@ -90,7 +93,7 @@ impl Default for Config {
             min_views: 2,
             max_views: 7,
             max_safety_views: 8,
-            max_rejections: 4,
+            max_rejections: 7,
             strategy: Strategy::Nbv,
             device_retries: 2,
             move_timeout: Duration::from_secs(20),
