@@ -736,7 +736,6 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
 }
 
 impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
-    /// u2 over the visible part of Λc(τ) for every candidate view (Eq 17).
     /// κ (Eq 16) over Λc, the voxels grasp `id`'s path sweeps.
     fn path_kappa(&mut self, id: GraspId) -> Result<Kappa, BackendError> {
         let cells = core::mem::take(&mut self.block);
@@ -748,6 +747,7 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         result
     }
 
+    /// u2 over the visible part of Λc(τ) for every candidate view (Eq 17).
     fn safety_gains(
         &self,
         g: GraspId,

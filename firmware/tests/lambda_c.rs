@@ -54,14 +54,17 @@ fn a_path_whose_unplanned_link_skims_the_seen_surface_is_not_executed() {
 /// them, so each tie went to the earliest plan (at the first choice that is
 /// also the one with the larger κ; at later ones it was not), and all five
 /// chosen paths were rejected (all_rejected). Now the plan with the largest
-/// κ is chosen, and the trial executes a path.
+/// κ is chosen, and the trial executes a path. It is run with the four
+/// reject cycles it was found with (seven since), where the old rule ran
+/// out of them.
 #[test]
 fn plans_whose_p_rounds_to_one_are_told_apart_by_kappa() {
     use gazegrasp_core::controller::{Backend, Event};
     use gazegrasp_firmware::trial::{HostStorage, NoObserver, Progress, SimDevices, Trial};
 
     let models = learn_models(&GraspType::ALL).unwrap();
-    let setup = TrialSetup::new(builtin_scene("coke").unwrap(), 7_614_722_893_971_551_043);
+    let mut setup = TrialSetup::new(builtin_scene("coke").unwrap(), 7_614_722_893_971_551_043);
+    setup.controller.max_rejections = 4;
     let mut storage = HostStorage::new(&setup.capacities, setup.pixels());
     let observer = std::cell::RefCell::new(NoObserver);
     let mut devices = SimDevices::new(Default::default(), &observer);
