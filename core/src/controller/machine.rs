@@ -979,13 +979,8 @@ impl<B: Backend> Controller<B> {
             self.fail(FailReason::NoGrasp);
             return;
         };
-        let p = match self.backend.p_collision(g) {
-            Ok(p) if p.is_finite() => p,
-            Ok(_) => 1.0,
-            Err(e) => {
-                self.fail_backend(e);
-                return;
-            }
+        let Some(p) = self.p_collision_of(g) else {
+            return;
         };
         self.state.chosen = Some(g);
         self.state.p_collision = Some(p);
@@ -1090,19 +1085,27 @@ impl<B: Backend> Controller<B> {
         }
     }
 
+    /// p(τ|Λ) of grasp `g` (1 when not finite); on a backend error the
+    /// trial fails and `None` is returned.
+    fn p_collision_of(&mut self, g: GraspId) -> Option<f32> {
+        match self.backend.p_collision(g) {
+            Ok(p) if p.is_finite() => Some(p),
+            Ok(_) => Some(1.0),
+            Err(e) => {
+                self.fail_backend(e);
+                None
+            }
+        }
+    }
+
     /// Alg 5 lines 9–12: execute when p(τ*|Λ) < α, else reject.
     fn decide(&mut self) {
         let Some(g) = self.state.chosen else {
             self.fail(FailReason::Backend);
             return;
         };
-        let p = match self.backend.p_collision(g) {
-            Ok(p) if p.is_finite() => p,
-            Ok(_) => 1.0,
-            Err(e) => {
-                self.fail_backend(e);
-                return;
-            }
+        let Some(p) = self.p_collision_of(g) else {
+            return;
         };
         self.state.p_collision = Some(p);
         // The budgeted random baseline (the paper's Sec. IV-A) has no views
