@@ -44,7 +44,8 @@ fn field<'a>(line: &'a str, key: &str) -> &'a str {
 
 #[test]
 fn scripted_console_session() {
-    let dir = std::env::temp_dir().join(format!("gazegrasp-console-{}", std::process::id()));
+    let dir = std::path::Path::new(env!("CARGO_TARGET_TMPDIR")).join("console");
+    let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).unwrap();
     let snap = dir.join("a.snap");
     let snap = snap.to_str().unwrap();
