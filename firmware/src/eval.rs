@@ -570,6 +570,232 @@ pub fn calibration_json(
     serde_json::Value::Array(rows)
 }
 
+/// One base seed's records, for an evaluation over several seeds (`eval
+/// --seeds`).
+#[derive(Clone, Debug, PartialEq)]
+pub struct SeedRun {
+    /// The base seed.
+    pub seed: u64,
+    /// Its records, in plan order.
+    pub records: Vec<TrialRecord>,
+}
+
+/// Two strategies on the same trials (object, trial, trial seed and α, β):
+/// how many each lifted alone, both, neither. Trials only one of them ran
+/// are not counted.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize)]
+pub struct Paired {
+    /// Lifted by the first strategy only.
+    pub only_first: usize,
+    /// Lifted by the second strategy only.
+    pub only_second: usize,
+    /// Lifted by both.
+    pub both: usize,
+    /// Lifted by neither.
+    pub neither: usize,
+}
+
+/// [`Paired`] counts of strategy `a` against `b` over `records`.
+pub fn paired(records: &[TrialRecord], a: EvalStrategy, b: EvalStrategy) -> Paired {
+    let mut p = Paired::default();
+    for ra in records.iter().filter(|r| r.spec.strategy == a) {
+        let rb = records.iter().find(|r| {
+            r.spec.strategy == b
+                && r.spec.seed == ra.spec.seed
+                && r.spec.object == ra.spec.object
+                && r.spec.trial == ra.spec.trial
+                && r.spec.thresholds == ra.spec.thresholds
+        });
+        let Some(rb) = rb else { continue };
+        match (ra.outcome.success, rb.outcome.success) {
+            (true, false) => p.only_first += 1,
+            (false, true) => p.only_second += 1,
+            (true, true) => p.both += 1,
+            (false, false) => p.neither += 1,
+        }
+    }
+    p
+}
+
+/// nbv's success minus random's, in percentage points (NaN without both).
+fn gap_points(records: &[TrialRecord]) -> f64 {
+    let n = summarise(records, EvalStrategy::Nbv, None).success_rate;
+    let r = summarise(records, EvalStrategy::Random, None).success_rate;
+    100.0 * (n - r)
+}
+
+/// The spread of the per-seed gaps: (mean, sample s.d., s.e. of the mean);
+/// the s.d. and s.e. are NaN for fewer than two seeds.
+fn gap_spread(gaps: &[f64]) -> (f64, f64, f64) {
+    let k = gaps.len() as f64;
+    let m = mean(gaps.iter().copied());
+    if gaps.len() < 2 {
+        return (m, f64::NAN, f64::NAN);
+    }
+    let var = gaps.iter().map(|g| (g - m) * (g - m)).sum::<f64>() / (k - 1.0);
+    let sd = var.sqrt();
+    (m, sd, sd / k.sqrt())
+}
+
+fn successes(records: &[TrialRecord], st: EvalStrategy) -> (usize, usize) {
+    let rs = records.iter().filter(|r| r.spec.strategy == st);
+    let n = rs.clone().count();
+    (rs.filter(|r| r.outcome.success).count(), n)
+}
+
+fn fmt_count(records: &[TrialRecord], st: EvalStrategy) -> String {
+    let (k, n) = successes(records, st);
+    if n == 0 {
+        "–".into()
+    } else {
+        format!("{k}/{n} ({:.1} %)", 100.0 * k as f64 / n as f64)
+    }
+}
+
+fn fmt_pts(x: f64) -> String {
+    if x.is_nan() {
+        "–".into()
+    } else {
+        format!("{x:.1}")
+    }
+}
+
+/// `seeds.md`: per base seed and pooled, each strategy's successes and
+/// grasp views; with nbv and random, the gap in points (pooled: the mean of
+/// the per-seed gaps, with their s.d. and the s.e. of the mean) and the
+/// paired counts (trials lifted by only nbv, only random, both, neither).
+pub fn seeds_md(runs: &[SeedRun], strategies: &[EvalStrategy]) -> String {
+    let both =
+        strategies.contains(&EvalStrategy::Nbv) && strategies.contains(&EvalStrategy::Random);
+    let seeds: Vec<String> = runs.iter().map(|r| r.seed.to_string()).collect();
+    let mut s = format!(
+        "# Evaluation over base seeds {}\n\n| seed |",
+        seeds.join(", ")
+    );
+    let mut cols = 1;
+    for st in strategies {
+        let _ = write!(s, " success {} |", st.name());
+        cols += 1;
+    }
+    for st in strategies {
+        let _ = write!(s, " grasp views {} |", st.name());
+        cols += 1;
+    }
+    if both {
+        s.push_str(" gap, points | only nbv | only random | both | neither |");
+        cols += 5;
+    }
+    s.push_str("\n|");
+    for _ in 0..cols {
+        s.push_str("---|");
+    }
+    s.push('\n');
+    let row = |s: &mut String, label: &str, rs: &[TrialRecord], gap: String| {
+        let _ = write!(s, "| {label} |");
+        for st in strategies {
+            let _ = write!(s, " {} |", fmt_count(rs, *st));
+        }
+        for st in strategies {
+            let _ = write!(s, " {} |", fmt_rate(summarise(rs, *st, None).grasp_views));
+        }
+        if both {
+            let p = paired(rs, EvalStrategy::Nbv, EvalStrategy::Random);
+            let _ = write!(
+                s,
+                " {gap} | {} | {} | {} | {} |",
+                p.only_first, p.only_second, p.both, p.neither
+            );
+        }
+        s.push('\n');
+    };
+    let mut gaps = Vec::new();
+    for r in runs {
+        let g = gap_points(&r.records);
+        gaps.push(g);
+        row(&mut s, &r.seed.to_string(), &r.records, fmt_pts(g));
+    }
+    let all: Vec<TrialRecord> = runs
+        .iter()
+        .flat_map(|r| r.records.iter().cloned())
+        .collect();
+    let (m, sd, se) = gap_spread(&gaps);
+    let gap = format!(
+        "**{}** (s.d. {}, s.e. {})",
+        fmt_pts(m),
+        fmt_pts(sd),
+        fmt_pts(se)
+    );
+    row(&mut s, "**all**", &all, gap);
+    s.push_str(
+        "\nThe pooled gap is the mean of the per-seed gaps (every seed runs the same \
+         objects and trials); s.d. is their sample standard deviation and s.e. the \
+         standard error of the mean. Paired counts compare nbv and random on the same \
+         object, trial and seed. Paper (real robot): nbv 80.4 %, random 64.3 % (16.1 \
+         points), 4.92 grasp views.\n",
+    );
+    s
+}
+
+/// `seeds.json`: the figures of [`seeds_md`].
+pub fn seeds_json(
+    runs: &[SeedRun],
+    strategies: &[EvalStrategy],
+    elapsed_s: f64,
+) -> serde_json::Value {
+    let both =
+        strategies.contains(&EvalStrategy::Nbv) && strategies.contains(&EvalStrategy::Random);
+    let figures = |rs: &[TrialRecord]| {
+        let mut m = serde_json::Map::new();
+        for st in strategies {
+            let (k, n) = successes(rs, *st);
+            let sm = summarise(rs, *st, None);
+            m.insert(
+                st.name().into(),
+                serde_json::json!({
+                    "trials": n,
+                    "successes": k,
+                    "success_rate": finite_or_null(sm.success_rate),
+                    "grasp_views": finite_or_null(sm.grasp_views),
+                    "mean_p_collision": finite_or_null(sm.mean_p_collision),
+                }),
+            );
+        }
+        m
+    };
+    let mut per_seed = Vec::new();
+    let mut gaps = Vec::new();
+    for r in runs {
+        let mut o = serde_json::json!({ "seed": r.seed, "strategies": figures(&r.records) });
+        if both {
+            let g = gap_points(&r.records);
+            gaps.push(g);
+            o["gap_points"] = finite_or_null(g);
+            o["paired"] =
+                serde_json::json!(paired(&r.records, EvalStrategy::Nbv, EvalStrategy::Random));
+        }
+        per_seed.push(o);
+    }
+    let all: Vec<TrialRecord> = runs
+        .iter()
+        .flat_map(|r| r.records.iter().cloned())
+        .collect();
+    let mut pooled = serde_json::json!({ "strategies": figures(&all) });
+    if both {
+        let (m, sd, se) = gap_spread(&gaps);
+        let p = paired(&all, EvalStrategy::Nbv, EvalStrategy::Random);
+        pooled["gap_points"] = finite_or_null(m);
+        pooled["gap_sd"] = finite_or_null(sd);
+        pooled["gap_se"] = finite_or_null(se);
+        pooled["paired"] = serde_json::json!(p);
+    }
+    serde_json::json!({
+        "seeds": runs.iter().map(|r| r.seed).collect::<Vec<_>>(),
+        "per_seed": per_seed,
+        "pooled": pooled,
+        "elapsed_s": elapsed_s,
+    })
+}
+
 /// `success.svg`: per-object success rate per strategy, grouped bars like the
 /// paper's Fig. 8. Text is drawn by the SVG viewer, so no font files are
 /// needed.
@@ -757,5 +983,68 @@ mod tests {
         assert!(csv.contains("\"a, \"\"quoted\"\"\""));
         let svg = success_svg(&recs, &st).unwrap();
         assert!(svg.starts_with("<svg") && svg.contains("mug1") && svg.contains("random"));
+    }
+
+    #[test]
+    fn seed_runs_pool_their_counts_and_pair_within_a_seed() {
+        let objs: Vec<String> = ["mug1", "coke", "rennie"]
+            .iter()
+            .map(|s| s.to_string())
+            .collect();
+        let st = [EvalStrategy::Nbv, EvalStrategy::Random];
+        let runs: Vec<SeedRun> = [3u64, 4, 9]
+            .iter()
+            .map(|&seed| SeedRun {
+                seed,
+                records: run_plan(&objs, 4, &st, &[T], seed, 2, fake, |_| {}),
+            })
+            .collect();
+        let js = seeds_json(&runs, &st, 1.0);
+        let mut gaps = Vec::new();
+        let mut sum = Paired::default();
+        for (i, r) in runs.iter().enumerate() {
+            let p = paired(&r.records, EvalStrategy::Nbv, EvalStrategy::Random);
+            let (kn, n) = successes(&r.records, EvalStrategy::Nbv);
+            let (kr, _) = successes(&r.records, EvalStrategy::Random);
+            assert_eq!(p.only_first + p.only_second + p.both + p.neither, n);
+            assert_eq!(p.only_first + p.both, kn);
+            assert_eq!(p.only_second + p.both, kr);
+            let g = 100.0 * (kn as f64 - kr as f64) / n as f64;
+            assert!((js["per_seed"][i]["gap_points"].as_f64().unwrap() - g).abs() < 1e-9);
+            gaps.push(g);
+            sum.only_first += p.only_first;
+            sum.only_second += p.only_second;
+            sum.both += p.both;
+            sum.neither += p.neither;
+        }
+        // Pooled pairs stay within their seed: the sum of the per-seed ones.
+        assert_eq!(js["pooled"]["paired"], serde_json::json!(sum));
+        let (m, sd, se) = gap_spread(&gaps);
+        assert!((js["pooled"]["gap_points"].as_f64().unwrap() - m).abs() < 1e-9);
+        assert!((js["pooled"]["gap_sd"].as_f64().unwrap() - sd).abs() < 1e-9);
+        assert!((se - sd / 3f64.sqrt()).abs() < 1e-12);
+        let md = seeds_md(&runs, &st);
+        for r in &runs {
+            assert!(md.contains(&format!("| {} |", r.seed)), "{md}");
+        }
+        let (k, n) = successes(
+            &runs
+                .iter()
+                .flat_map(|r| r.records.clone())
+                .collect::<Vec<_>>(),
+            EvalStrategy::Nbv,
+        );
+        assert!(md.contains(&format!("| **all** | {k}/{n} (")), "{md}");
+    }
+
+    #[test]
+    fn gap_spread_of_known_values() {
+        let (m, sd, se) = gap_spread(&[10.0, 20.0]);
+        assert_eq!(m, 15.0);
+        assert!((sd - 50f64.sqrt()).abs() < 1e-12);
+        assert!((se - 5.0).abs() < 1e-12);
+        let (m, sd, se) = gap_spread(&[7.0]);
+        assert_eq!(m, 7.0);
+        assert!(sd.is_nan() && se.is_nan());
     }
 }

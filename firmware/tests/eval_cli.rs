@@ -314,3 +314,121 @@ fn eval_scene_dir_skips_a_malformed_scene_and_sweeps_alpha() {
         }
     }
 }
+
+#[test]
+fn eval_over_seeds_keeps_each_seed_and_pools_them() {
+    let single = small_one_job();
+    let d = scratch("seeds");
+    // SMALL without its `--seed 5`.
+    let mut args: Vec<&str> = Vec::new();
+    let mut it = SMALL.iter();
+    while let Some(a) = it.next() {
+        if *a == "--seed" {
+            it.next();
+        } else {
+            args.push(a);
+        }
+    }
+    args.extend(["--seeds", "5-6", "--jobs", "2"]);
+    let o = eval(&args, &d);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // Seed 5's outputs are those of `--seed 5` alone.
+    let one = std::fs::read_to_string(single.join("trials.csv")).unwrap();
+    let five = std::fs::read_to_string(d.join("seed-5/trials.csv")).unwrap();
+    assert_eq!(without_times(&one), without_times(&five));
+    let six = std::fs::read_to_string(d.join("seed-6/trials.csv")).unwrap();
+    assert_ne!(without_times(&five), without_times(&six));
+    for s in ["seed-5", "seed-6"] {
+        for f in ["table1.md", "summary.json", "success.svg", "progress.csv"] {
+            assert!(d.join(s).join(f).is_file(), "{s}/{f}");
+        }
+    }
+    // The pooled figures are the per-seed ones added up.
+    let js: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("seeds.json")).unwrap()).unwrap();
+    assert_eq!(js["seeds"], serde_json::json!([5, 6]));
+    let mut won = BTreeMap::new();
+    let mut gaps = Vec::new();
+    for (i, csv) in [&five, &six].iter().enumerate() {
+        let r = rows(csv);
+        let per = &js["per_seed"][i];
+        let mut k = BTreeMap::new();
+        for st in ["nbv", "random"] {
+            let n = r.iter().filter(|x| x["strategy"] == st).count();
+            let s = r
+                .iter()
+                .filter(|x| x["strategy"] == st && x["success"] == "1")
+                .count();
+            assert_eq!(
+                per["strategies"][st]["trials"].as_u64().unwrap() as usize,
+                n
+            );
+            assert_eq!(
+                per["strategies"][st]["successes"].as_u64().unwrap() as usize,
+                s
+            );
+            k.insert(st, (s, n));
+            *won.entry(st).or_insert(0) += s;
+        }
+        // Paired: only nbv − only random = nbv's successes − random's.
+        let p = &per["paired"];
+        let (a, b) = (
+            p["only_first"].as_i64().unwrap(),
+            p["only_second"].as_i64().unwrap(),
+        );
+        assert_eq!(a - b, k["nbv"].0 as i64 - k["random"].0 as i64);
+        let all = p["only_first"].as_u64().unwrap()
+            + p["only_second"].as_u64().unwrap()
+            + p["both"].as_u64().unwrap()
+            + p["neither"].as_u64().unwrap();
+        assert_eq!(all as usize, k["nbv"].1);
+        let g = 100.0 * (k["nbv"].0 as f64 - k["random"].0 as f64) / k["nbv"].1 as f64;
+        assert!((per["gap_points"].as_f64().unwrap() - g).abs() < 1e-9);
+        gaps.push(g);
+    }
+    let pooled = &js["pooled"];
+    for st in ["nbv", "random"] {
+        assert_eq!(
+            pooled["strategies"][st]["successes"].as_u64().unwrap() as usize,
+            won[st]
+        );
+    }
+    let m = (gaps[0] + gaps[1]) / 2.0;
+    assert!((pooled["gap_points"].as_f64().unwrap() - m).abs() < 1e-9);
+    let sd = ((gaps[0] - m).powi(2) + (gaps[1] - m).powi(2)).sqrt();
+    assert!((pooled["gap_sd"].as_f64().unwrap() - sd).abs() < 1e-9);
+    let p = &pooled["paired"];
+    for f in ["only_first", "only_second", "both", "neither"] {
+        let sum: u64 = (0..2)
+            .map(|i| js["per_seed"][i]["paired"][f].as_u64().unwrap())
+            .sum();
+        assert_eq!(p[f].as_u64().unwrap(), sum, "{f}");
+    }
+    let md = std::fs::read_to_string(d.join("seeds.md")).unwrap();
+    assert!(
+        md.contains("| 5 |") && md.contains("| 6 |") && md.contains("| **all** |"),
+        "{md}"
+    );
+}
+
+#[test]
+fn eval_rejects_bad_seed_lists() {
+    let d = scratch("bad-seeds");
+    for (args, want) in [
+        (&["--seeds", "3-1"][..], "backwards"),
+        (&["--seeds", "1,2,1"][..], "twice"),
+        (&["--seeds", "x"][..], "--seeds"),
+        (
+            &["--seeds", "1-2", "--seed", "4"][..],
+            "cannot be used with",
+        ),
+        (
+            &["--seeds", "1-2", "--alpha", "0.1,0.5"][..],
+            "one α/β setting",
+        ),
+    ] {
+        let o = eval(args, &d);
+        assert!(!o.status.success(), "{args:?}");
+        assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
+    }
+}

@@ -15,9 +15,9 @@ use anyhow::{Context, Result, anyhow, bail};
 use clap::Args;
 use gazegrasp_core::controller::{Config, Strategy, ViewBudget};
 use gazegrasp_firmware::eval::{
-    EvalStrategy, Thresholds, TrialOutcome, TrialRecord, TrialSpec, calibration_json,
-    calibration_md, records_of, run_plan, success_svg, summarise, summary_json, table1_md,
-    trials_csv,
+    EvalStrategy, SeedRun, Thresholds, TrialOutcome, TrialRecord, TrialSpec, calibration_json,
+    calibration_md, records_of, run_plan, seeds_json, seeds_md, success_svg, summarise,
+    summary_json, table1_md, trials_csv,
 };
 use gazegrasp_firmware::trial::{
     CameraMode, FirstView, Model, TrialSetup, learn_models, run_trial, run_trial_from,
@@ -49,6 +49,12 @@ pub struct EvalArgs {
     /// Base seed: a trial's seed is derived from (seed, object, trial).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
+    /// Several base seeds, e.g. `1-5` or `1,2,7`: the evaluation of each goes
+    /// to DIR/seed-S/, and DIR/seeds.md and DIR/seeds.json give each seed's
+    /// figures and the pooled ones (nbv's gap over random with its spread,
+    /// and the paired counts). One α/β setting only.
+    #[arg(long, conflicts_with = "seed")]
+    pub seeds: Option<String>,
     /// Worker threads (default: the number of cores).
     #[arg(long)]
     pub jobs: Option<usize>,
@@ -95,6 +101,35 @@ where
         .filter(|x| !x.is_empty())
         .map(|x| x.parse::<T>().map_err(|e| anyhow!("--{flag} {x:?}: {e}")))
         .collect()
+}
+
+/// Parses `1-5`, `1,2,7` or a mix (`1-3,9`): ascending ranges, no repeats.
+pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
+    let mut out: Vec<u64> = Vec::new();
+    for part in s.split(',').map(str::trim).filter(|x| !x.is_empty()) {
+        let (lo, hi) = match part.split_once('-') {
+            Some((a, b)) => (a.trim(), b.trim()),
+            None => (part, part),
+        };
+        let lo: u64 = lo.parse().map_err(|e| anyhow!("--seeds {part:?}: {e}"))?;
+        let hi: u64 = hi.parse().map_err(|e| anyhow!("--seeds {part:?}: {e}"))?;
+        if hi < lo {
+            bail!("--seeds {part:?}: the range runs backwards");
+        }
+        if hi - lo >= 1000 {
+            bail!("--seeds {part:?}: more than 1000 seeds");
+        }
+        for x in lo..=hi {
+            if out.contains(&x) {
+                bail!("--seeds: seed {x} is given twice");
+            }
+            out.push(x);
+        }
+    }
+    if out.is_empty() {
+        bail!("--seeds is empty");
+    }
+    Ok(out)
 }
 
 /// Parses `nbv,random,…`.
@@ -272,6 +307,122 @@ fn write_reports(
     write(dir, "summary.json", &(js + "\n"))
 }
 
+/// What one base seed's evaluation runs and where it writes.
+struct SeedPlan<'a> {
+    dir: &'a Path,
+    seed: u64,
+    names: &'a [String],
+    scenes: &'a [Named],
+    trials: u32,
+    strategies: &'a [EvalStrategy],
+    thresholds: &'a [Thresholds],
+    jobs: usize,
+    models: &'a [Model],
+    base: &'a TrialSetup,
+    /// Prefix of the progress bar's message.
+    label: String,
+}
+
+/// Runs one base seed's plan and writes its outputs into `plan.dir`:
+/// progress.csv as trials finish, then trials.csv and the reports (with
+/// several α/β settings, calibration.md/.json and one sub-directory each).
+/// `summary.json`'s `elapsed_s` counts from `started`.
+fn run_seed(plan: &SeedPlan<'_>, bar: &ProgressBar, started: Instant) -> Result<Vec<TrialRecord>> {
+    let dir = plan.dir;
+    // Rows are also appended to DIR/progress.csv as trials finish (in
+    // completion order, which depends on the threads), so a run that is
+    // stopped early still leaves its data; trials.csv is written in plan
+    // order at the end.
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let progress_path = dir.join("progress.csv");
+    let progress_file = std::sync::Mutex::new(
+        std::fs::File::create(&progress_path)
+            .with_context(|| format!("creating {}", progress_path.display()))?,
+    );
+    if let Ok(mut f) = progress_file.lock() {
+        let head = trials_csv(&[], true);
+        let _ = f.write_all(head.as_bytes());
+    }
+    // Random goes on from nbv's first view when both run (nbv runs first
+    // in each object and trial: `run_plan`).
+    let firsts: Option<FirstViews> = (plan.strategies.contains(&EvalStrategy::Nbv)
+        && plan.strategies.contains(&EvalStrategy::Random))
+    .then(|| Mutex::new(HashMap::new()));
+    let records = run_plan(
+        plan.names,
+        plan.trials,
+        plan.strategies,
+        plan.thresholds,
+        plan.seed,
+        plan.jobs,
+        |spec| {
+            let scene = plan
+                .scenes
+                .iter()
+                .find(|s| s.name == spec.object)
+                .map(|s| &s.scene);
+            match scene {
+                Some(scene) => run_one(spec, scene, plan.models, plan.base, firsts.as_ref()),
+                None => TrialOutcome {
+                    success: false,
+                    views_phase1: 0,
+                    views_phase2: 0,
+                    grasp_views: 0,
+                    p_collision: f32::NAN,
+                    rejections: 0,
+                    verdict: "error".into(),
+                    reason: "unknown object".into(),
+                    sim_s: 0.0,
+                    trial_ms: 0.0,
+                },
+            }
+        },
+        |r| {
+            bar.set_message(format!(
+                "{}{} #{} {}: {}",
+                plan.label,
+                r.spec.object,
+                r.spec.trial,
+                r.spec.strategy.name(),
+                r.outcome.verdict
+            ));
+            bar.inc(1);
+            let line = trials_csv(std::slice::from_ref(r), true);
+            if let Ok(mut f) = progress_file.lock() {
+                let _ = f.write_all(line.lines().nth(1).unwrap_or_default().as_bytes());
+                let _ = f.write_all(b"\n");
+                let _ = f.flush();
+            }
+        },
+    );
+    let elapsed_s = started.elapsed().as_secs_f64();
+    if plan.thresholds.len() == 1 {
+        write_reports(dir, &records, plan.strategies, elapsed_s)?;
+    } else {
+        write(dir, "trials.csv", &trials_csv(&records, true))?;
+        write(
+            dir,
+            "calibration.md",
+            &calibration_md(&records, plan.thresholds, plan.strategies),
+        )?;
+        let cj = serde_json::to_string_pretty(&calibration_json(
+            &records,
+            plan.thresholds,
+            plan.strategies,
+        ))?;
+        write(dir, "calibration.json", &(cj + "\n"))?;
+        for t in plan.thresholds {
+            write_reports(
+                &dir.join(t.label()),
+                &records_of(&records, *t),
+                plan.strategies,
+                elapsed_s,
+            )?;
+        }
+    }
+    Ok(records)
+}
+
 /// Runs `gazegrasp eval`.
 pub fn run(a: &EvalArgs) -> Result<()> {
     let wall = Instant::now();
@@ -303,6 +454,15 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
     if thresholds.is_empty() {
         bail!("no α/β setting to run");
+    }
+
+    let seeds = match &a.seeds {
+        Some(list) => parse_seeds(list)?,
+        None => vec![a.seed],
+    };
+    let several = seeds.len() > 1;
+    if several && thresholds.len() > 1 {
+        bail!("--seeds takes one α/β setting: sweep α and β on one seed at a time");
     }
 
     // The scenes.
@@ -372,28 +532,21 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     // are the same whatever the split).
     base.threads = (cores / jobs).max(1);
 
-    let total = thresholds.len() * scenes.len() * a.trials as usize * strategies.len();
+    let per_seed = thresholds.len() * scenes.len() * a.trials as usize * strategies.len();
+    let total = per_seed * seeds.len();
     eprintln!(
-        "gazegrasp eval: {} objects × {} trials × {} strategies × {} α/β settings = {total} trials on {jobs} threads",
+        "gazegrasp eval: {} objects × {} trials × {} strategies × {} α/β settings{} = {total} trials on {jobs} threads",
         scenes.len(),
         a.trials,
         strategies.len(),
-        thresholds.len()
+        thresholds.len(),
+        if several {
+            format!(" × {} seeds", seeds.len())
+        } else {
+            String::new()
+        }
     );
-    // Rows are also appended to DIR/progress.csv as trials finish (in
-    // completion order, which depends on the threads), so a run that is
-    // stopped early still leaves its data; trials.csv is written in plan
-    // order at the end.
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    let progress_path = a.out.join("progress.csv");
-    let progress_file = std::sync::Mutex::new(
-        std::fs::File::create(&progress_path)
-            .with_context(|| format!("creating {}", progress_path.display()))?,
-    );
-    if let Ok(mut f) = progress_file.lock() {
-        let head = trials_csv(&[], true);
-        let _ = f.write_all(head.as_bytes());
-    }
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template(
@@ -402,80 +555,43 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         .map_err(|e| anyhow!("progress bar: {e}"))?
         .progress_chars("=> "),
     );
-    // Random goes on from nbv's first view when both run (nbv runs first
-    // in each object and trial: `run_plan`).
-    let firsts: Option<FirstViews> = (strategies.contains(&EvalStrategy::Nbv)
-        && strategies.contains(&EvalStrategy::Random))
-    .then(|| Mutex::new(HashMap::new()));
-    let records = run_plan(
-        &names,
-        a.trials,
-        &strategies,
-        &thresholds,
-        a.seed,
-        jobs,
-        |spec| {
-            let scene = scenes
-                .iter()
-                .find(|s| s.name == spec.object)
-                .map(|s| &s.scene);
-            match scene {
-                Some(scene) => run_one(spec, scene, &models, &base, firsts.as_ref()),
-                None => TrialOutcome {
-                    success: false,
-                    views_phase1: 0,
-                    views_phase2: 0,
-                    grasp_views: 0,
-                    p_collision: f32::NAN,
-                    rejections: 0,
-                    verdict: "error".into(),
-                    reason: "unknown object".into(),
-                    sim_s: 0.0,
-                    trial_ms: 0.0,
-                },
-            }
-        },
-        |r| {
-            bar.set_message(format!(
-                "{} #{} {}: {}",
-                r.spec.object,
-                r.spec.trial,
-                r.spec.strategy.name(),
-                r.outcome.verdict
-            ));
-            bar.inc(1);
-            let line = trials_csv(std::slice::from_ref(r), true);
-            if let Ok(mut f) = progress_file.lock() {
-                let _ = f.write_all(line.lines().nth(1).unwrap_or_default().as_bytes());
-                let _ = f.write_all(b"\n");
-                let _ = f.flush();
-            }
-        },
-    );
+    let mut runs: Vec<SeedRun> = Vec::new();
+    for &seed in &seeds {
+        let dir = if several {
+            a.out.join(format!("seed-{seed}"))
+        } else {
+            a.out.clone()
+        };
+        let plan = SeedPlan {
+            dir: &dir,
+            seed,
+            names: &names,
+            scenes: &scenes,
+            trials: a.trials,
+            strategies: &strategies,
+            thresholds: &thresholds,
+            jobs,
+            models: &models,
+            base: &base,
+            label: if several {
+                format!("seed {seed} ")
+            } else {
+                String::new()
+            },
+        };
+        // One seed's summary.json counts the whole run, as it always has;
+        // with several, each counts its own.
+        let started = if several { Instant::now() } else { wall };
+        let records = run_seed(&plan, &bar, started)?;
+        runs.push(SeedRun { seed, records });
+    }
     bar.finish_and_clear();
     let elapsed_s = wall.elapsed().as_secs_f64();
-
-    std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
-    if thresholds.len() == 1 {
-        write_reports(&a.out, &records, &strategies, elapsed_s)?;
-    } else {
-        write(&a.out, "trials.csv", &trials_csv(&records, true))?;
-        write(
-            &a.out,
-            "calibration.md",
-            &calibration_md(&records, &thresholds, &strategies),
-        )?;
-        let cj =
-            serde_json::to_string_pretty(&calibration_json(&records, &thresholds, &strategies))?;
-        write(&a.out, "calibration.json", &(cj + "\n"))?;
-        for t in &thresholds {
-            write_reports(
-                &a.out.join(t.label()),
-                &records_of(&records, *t),
-                &strategies,
-                elapsed_s,
-            )?;
-        }
+    let pooled = several.then(|| seeds_json(&runs, &strategies, elapsed_s));
+    if let Some(js) = &pooled {
+        write(&a.out, "seeds.md", &seeds_md(&runs, &strategies))?;
+        let text = serde_json::to_string_pretty(js)?;
+        write(&a.out, "seeds.json", &(text + "\n"))?;
     }
     if !skipped.is_empty() {
         let mut s = String::new();
@@ -486,6 +602,10 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
 
     // The clean summary.
+    let records: Vec<TrialRecord> = runs
+        .iter()
+        .flat_map(|r| r.records.iter().cloned())
+        .collect();
     outln!(
         "{} trials of {} objects in {elapsed_s:.1} s ({jobs} threads){}",
         records.len(),
@@ -496,6 +616,34 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             format!("; {} scene file(s) skipped", skipped.len())
         }
     );
+    if several {
+        for r in &runs {
+            let mut line = format!("seed {:<4}", r.seed);
+            for st in &strategies {
+                let m = summarise(&r.records, *st, None);
+                line.push_str(&format!(
+                    " {} {:>5.1} % ({:.2} grasp views)",
+                    st.name(),
+                    100.0 * m.success_rate,
+                    m.grasp_views
+                ));
+            }
+            outln!("{line}");
+        }
+        let gap = pooled
+            .as_ref()
+            .and_then(|js| {
+                let p = &js["pooled"];
+                Some(format!(
+                    ": nbv − random {:.1} points (s.d. {:.1}, s.e. {:.1} over the seeds)",
+                    p["gap_points"].as_f64()?,
+                    p["gap_sd"].as_f64()?,
+                    p["gap_se"].as_f64()?
+                ))
+            })
+            .unwrap_or_default();
+        outln!("pooled over {} seeds (seeds.md){gap}:", runs.len());
+    }
     for t in &thresholds {
         let rs = records_of(&records, *t);
         for st in &strategies {
@@ -520,4 +668,19 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         a.out.display()
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::parse_seeds;
+
+    #[test]
+    fn seed_lists_take_ranges_and_single_seeds() {
+        assert_eq!(parse_seeds("1-3,9").unwrap(), vec![1, 2, 3, 9]);
+        assert_eq!(parse_seeds(" 7 ").unwrap(), vec![7]);
+        assert_eq!(parse_seeds("4-4").unwrap(), vec![4]);
+        for bad in ["", ",", "3-1", "1,1", "1-3,2", "a", "1-", "-2", "0-1000"] {
+            assert!(parse_seeds(bad).is_err(), "{bad:?}");
+        }
+    }
 }
