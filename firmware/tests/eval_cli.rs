@@ -432,3 +432,29 @@ fn eval_rejects_bad_seed_lists() {
         assert!(stderr(&o).contains(want), "{args:?}: {}", stderr(&o));
     }
 }
+
+#[test]
+fn a_one_seed_list_keeps_the_seeds_layout() {
+    let d = scratch("one-seed");
+    let o = eval(
+        &[
+            "--objects",
+            "coke",
+            "--trials",
+            "1",
+            "--quick",
+            "--seeds",
+            "4",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert!(d.join("seed-4/trials.csv").is_file());
+    assert!(!d.join("trials.csv").exists());
+    let js: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("seeds.json")).unwrap()).unwrap();
+    assert_eq!(js["seeds"], serde_json::json!([4]));
+    // One seed: a gap, but no spread.
+    assert!(js["pooled"]["gap_points"].is_number());
+    assert!(js["pooled"]["gap_sd"].is_null());
+}

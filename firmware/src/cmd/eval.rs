@@ -49,7 +49,7 @@ pub struct EvalArgs {
     /// Base seed: a trial's seed is derived from (seed, object, trial).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Several base seeds, e.g. `1-5` or `1,2,7`: the evaluation of each goes
+    /// Base seeds, e.g. `1-5`, `1,2,7` or `4`: the evaluation of each goes
     /// to DIR/seed-S/, and DIR/seeds.md and DIR/seeds.json give each seed's
     /// figures and the pooled ones (nbv's gap over random with its spread,
     /// and the paired counts). One α/β setting only.
@@ -460,7 +460,9 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         Some(list) => parse_seeds(list)?,
         None => vec![a.seed],
     };
-    let several = seeds.len() > 1;
+    // With --seeds (even one seed) the outputs go to DIR/seed-S/ and the
+    // pooled figures to DIR/seeds.md: the layout follows the flag.
+    let several = a.seeds.is_some();
     if several && thresholds.len() > 1 {
         bail!("--seeds takes one α/β setting: sweep α and β on one seed at a time");
     }
@@ -541,7 +543,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         strategies.len(),
         thresholds.len(),
         if several {
-            format!(" × {} seeds", seeds.len())
+            format!(" × {} seed(s)", seeds.len())
         } else {
             String::new()
         }
@@ -579,8 +581,8 @@ pub fn run(a: &EvalArgs) -> Result<()> {
                 String::new()
             },
         };
-        // One seed's summary.json counts the whole run, as it always has;
-        // with several, each counts its own.
+        // With --seed, summary.json counts the whole run, as it always has;
+        // with --seeds, each seed's counts its own.
         let started = if several { Instant::now() } else { wall };
         let records = run_seed(&plan, &bar, started)?;
         runs.push(SeedRun { seed, records });
@@ -634,15 +636,16 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             .as_ref()
             .and_then(|js| {
                 let p = &js["pooled"];
-                Some(format!(
-                    ": nbv − random {:.1} points (s.d. {:.1}, s.e. {:.1} over the seeds)",
-                    p["gap_points"].as_f64()?,
-                    p["gap_sd"].as_f64()?,
-                    p["gap_se"].as_f64()?
-                ))
+                let gap = p["gap_points"].as_f64()?;
+                Some(match (p["gap_sd"].as_f64(), p["gap_se"].as_f64()) {
+                    (Some(sd), Some(se)) => format!(
+                        ": nbv − random {gap:.1} points (s.d. {sd:.1}, s.e. {se:.1} over the seeds)"
+                    ),
+                    _ => format!(": nbv − random {gap:.1} points"),
+                })
             })
             .unwrap_or_default();
-        outln!("pooled over {} seeds (seeds.md){gap}:", runs.len());
+        outln!("pooled over {} seed(s) (seeds.md){gap}:", runs.len());
     }
     for t in &thresholds {
         let rs = records_of(&records, *t);
