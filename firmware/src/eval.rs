@@ -1019,10 +1019,12 @@ mod tests {
         }
         // Pooled pairs stay within their seed: the sum of the per-seed ones.
         assert_eq!(js["pooled"]["paired"], serde_json::json!(sum));
-        let (m, sd, se) = gap_spread(&gaps);
+        // The spread by hand: sample s.d. over the three seeds, s.e. = s.d./√3.
+        let m = gaps.iter().sum::<f64>() / 3.0;
+        let sd = (gaps.iter().map(|g| (g - m).powi(2)).sum::<f64>() / 2.0).sqrt();
         assert!((js["pooled"]["gap_points"].as_f64().unwrap() - m).abs() < 1e-9);
         assert!((js["pooled"]["gap_sd"].as_f64().unwrap() - sd).abs() < 1e-9);
-        assert!((se - sd / 3f64.sqrt()).abs() < 1e-12);
+        assert!((js["pooled"]["gap_se"].as_f64().unwrap() - sd / 3f64.sqrt()).abs() < 1e-9);
         let md = seeds_md(&runs, &st);
         for r in &runs {
             assert!(md.contains(&format!("| {} |", r.seed)), "{md}");

@@ -2,8 +2,9 @@
 //! the `--quick` configuration (2 objects × 2 trials): the CSV does not depend
 //! on the number of threads, the random baseline gets nbv's per-phase views,
 //! the table and the summary agree with the CSV, a malformed scene file in
-//! `--scene-dir` is reported and skipped, and an α sweep writes one set of
-//! outputs per setting.
+//! `--scene-dir` is reported and skipped, an α sweep writes one set of
+//! outputs per setting, and `--seeds` writes each seed's outputs as `--seed`
+//! would and pools them (`seeds.json`) as the per-seed figures add up.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -397,6 +398,7 @@ fn eval_over_seeds_keeps_each_seed_and_pools_them() {
     assert!((pooled["gap_points"].as_f64().unwrap() - m).abs() < 1e-9);
     let sd = ((gaps[0] - m).powi(2) + (gaps[1] - m).powi(2)).sqrt();
     assert!((pooled["gap_sd"].as_f64().unwrap() - sd).abs() < 1e-9);
+    assert!((pooled["gap_se"].as_f64().unwrap() - sd / 2f64.sqrt()).abs() < 1e-9);
     let p = &pooled["paired"];
     for f in ["only_first", "only_second", "both", "neither"] {
         let sum: u64 = (0..2)
@@ -417,7 +419,7 @@ fn eval_rejects_bad_seed_lists() {
     for (args, want) in [
         (&["--seeds", "3-1"][..], "backwards"),
         (&["--seeds", "1,2,1"][..], "twice"),
-        (&["--seeds", "x"][..], "--seeds"),
+        (&["--seeds", "x"][..], "invalid digit"),
         (
             &["--seeds", "1-2", "--seed", "4"][..],
             "cannot be used with",

@@ -2,8 +2,9 @@
 //! simulator, in parallel, written as `trials.csv`, `table1.md` (the paper's
 //! Table I), `success.svg` (its Fig. 8) and `summary.json`; with several α or
 //! β values also `calibration.md`/`calibration.json` and one sub-directory of
-//! outputs per setting. The harness (seeds, plan order, reports) is
-//! [`gazegrasp_firmware::eval`].
+//! outputs per setting; with `--seeds`, one such set per base seed in
+//! `seed-S/` and the pooled figures in `seeds.md`/`seeds.json`. The harness
+//! (seeds, plan order, reports) is [`gazegrasp_firmware::eval`].
 
 use std::collections::HashMap;
 use std::io::Write as _;
@@ -50,9 +51,12 @@ pub struct EvalArgs {
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Base seeds, e.g. `1-5`, `1,2,7` or `4`: the evaluation of each goes
-    /// to DIR/seed-S/, and DIR/seeds.md and DIR/seeds.json give each seed's
-    /// figures and the pooled ones (nbv's gap over random with its spread,
-    /// and the paired counts). One α/β setting only.
+    /// to DIR/seed-S/ (its files as with `--seed S`, but summary.json's
+    /// elapsed_s counts that seed's trials only), and DIR/seeds.md and
+    /// DIR/seeds.json give each seed's figures and the pooled ones (nbv's
+    /// gap over random with its spread, and the paired counts), rewritten
+    /// as each seed ends. DIR/skipped.txt lists skipped scene files once.
+    /// One α/β setting only.
     #[arg(long, conflicts_with = "seed")]
     pub seeds: Option<String>,
     /// Worker threads (default: the number of cores).
@@ -128,6 +132,9 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
     }
     if out.is_empty() {
         bail!("--seeds is empty");
+    }
+    if out.len() > 1000 {
+        bail!("--seeds: more than 1000 seeds");
     }
     Ok(out)
 }
@@ -462,8 +469,8 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     };
     // With --seeds (even one seed) the outputs go to DIR/seed-S/ and the
     // pooled figures to DIR/seeds.md: the layout follows the flag.
-    let several = a.seeds.is_some();
-    if several && thresholds.len() > 1 {
+    let seeds_layout = a.seeds.is_some();
+    if seeds_layout && thresholds.len() > 1 {
         bail!("--seeds takes one α/β setting: sweep α and β on one seed at a time");
     }
 
@@ -542,7 +549,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         a.trials,
         strategies.len(),
         thresholds.len(),
-        if several {
+        if seeds_layout {
             format!(" × {} seed(s)", seeds.len())
         } else {
             String::new()
@@ -559,7 +566,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     );
     let mut runs: Vec<SeedRun> = Vec::new();
     for &seed in &seeds {
-        let dir = if several {
+        let dir = if seeds_layout {
             a.out.join(format!("seed-{seed}"))
         } else {
             a.out.clone()
@@ -575,7 +582,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             jobs,
             models: &models,
             base: &base,
-            label: if several {
+            label: if seeds_layout {
                 format!("seed {seed} ")
             } else {
                 String::new()
@@ -583,18 +590,21 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         };
         // With --seed, summary.json counts the whole run, as it always has;
         // with --seeds, each seed's counts its own.
-        let started = if several { Instant::now() } else { wall };
+        let started = if seeds_layout { Instant::now() } else { wall };
         let records = run_seed(&plan, &bar, started)?;
         runs.push(SeedRun { seed, records });
+        if seeds_layout {
+            // After every seed, so that a run stopped early keeps the
+            // pooled figures of the seeds it finished.
+            write(&a.out, "seeds.md", &seeds_md(&runs, &strategies))?;
+            let js = seeds_json(&runs, &strategies, wall.elapsed().as_secs_f64());
+            let text = serde_json::to_string_pretty(&js)?;
+            write(&a.out, "seeds.json", &(text + "\n"))?;
+        }
     }
     bar.finish_and_clear();
     let elapsed_s = wall.elapsed().as_secs_f64();
-    let pooled = several.then(|| seeds_json(&runs, &strategies, elapsed_s));
-    if let Some(js) = &pooled {
-        write(&a.out, "seeds.md", &seeds_md(&runs, &strategies))?;
-        let text = serde_json::to_string_pretty(js)?;
-        write(&a.out, "seeds.json", &(text + "\n"))?;
-    }
+    let pooled = seeds_layout.then(|| seeds_json(&runs, &strategies, elapsed_s));
     if !skipped.is_empty() {
         let mut s = String::new();
         for (p, e) in &skipped {
@@ -618,7 +628,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             format!("; {} scene file(s) skipped", skipped.len())
         }
     );
-    if several {
+    if seeds_layout {
         for r in &runs {
             let mut line = format!("seed {:<4}", r.seed);
             for st in &strategies {
@@ -682,7 +692,18 @@ mod tests {
         assert_eq!(parse_seeds("1-3,9").unwrap(), vec![1, 2, 3, 9]);
         assert_eq!(parse_seeds(" 7 ").unwrap(), vec![7]);
         assert_eq!(parse_seeds("4-4").unwrap(), vec![4]);
-        for bad in ["", ",", "3-1", "1,1", "1-3,2", "a", "1-", "-2", "0-1000"] {
+        for bad in [
+            "",
+            ",",
+            "3-1",
+            "1,1",
+            "1-3,2",
+            "a",
+            "1-",
+            "-2",
+            "0-1000",
+            "1-600,601-1200",
+        ] {
             assert!(parse_seeds(bad).is_err(), "{bad:?}");
         }
     }
