@@ -113,6 +113,25 @@ pub struct TrialOutcome {
     pub trial_ms: f64,
 }
 
+impl TrialOutcome {
+    /// The row of a trial that could not run: verdict `error`, `reason`
+    /// saying why, no views and no decision.
+    pub fn error(reason: String, trial_ms: f64) -> TrialOutcome {
+        TrialOutcome {
+            success: false,
+            views_phase1: 0,
+            views_phase2: 0,
+            grasp_views: 0,
+            p_collision: f32::NAN,
+            rejections: 0,
+            verdict: "error".into(),
+            reason,
+            sim_s: 0.0,
+            trial_ms,
+        }
+    }
+}
+
 /// A trial and its outcome.
 #[derive(Clone, Debug, PartialEq, Serialize)]
 pub struct TrialRecord {
@@ -389,20 +408,21 @@ pub fn objects_of(records: &[TrialRecord]) -> Vec<String> {
     v
 }
 
-fn fmt_rate(x: f64) -> String {
+/// `x` with `decimals` decimals, or "–" for NaN (nothing to average).
+fn fmt_or_dash(x: f64, decimals: usize) -> String {
     if x.is_nan() {
         "–".into()
     } else {
-        format!("{x:.2}")
+        format!("{x:.decimals$}")
     }
 }
 
+fn fmt_rate(x: f64) -> String {
+    fmt_or_dash(x, 2)
+}
+
 fn fmt_p(x: f64) -> String {
-    if x.is_nan() {
-        "–".into()
-    } else {
-        format!("{x:.4}")
-    }
+    fmt_or_dash(x, 4)
 }
 
 /// `table1.md`, laid out like the paper's Table I.
@@ -653,11 +673,7 @@ fn fmt_count(records: &[TrialRecord], st: EvalStrategy) -> String {
 }
 
 fn fmt_pts(x: f64) -> String {
-    if x.is_nan() {
-        "–".into()
-    } else {
-        format!("{x:.1}")
-    }
+    fmt_or_dash(x, 1)
 }
 
 /// `seeds.md`: per base seed and pooled, each strategy's successes and

@@ -278,18 +278,7 @@ fn run_one(
             sim_s: r.sim_time.as_secs_f64(),
             trial_ms: r.trial_ms,
         },
-        Err(e) => TrialOutcome {
-            success: false,
-            views_phase1: 0,
-            views_phase2: 0,
-            grasp_views: 0,
-            p_collision: f32::NAN,
-            rejections: 0,
-            verdict: "error".into(),
-            reason: format!("{e:#}"),
-            sim_s: 0.0,
-            trial_ms: wall.elapsed().as_secs_f64() * 1e3,
-        },
+        Err(e) => TrialOutcome::error(format!("{e:#}"), wall.elapsed().as_secs_f64() * 1e3),
     }
 }
 
@@ -370,18 +359,7 @@ fn run_seed(plan: &SeedPlan<'_>, bar: &ProgressBar, started: Instant) -> Result<
                 .map(|s| &s.scene);
             match scene {
                 Some(scene) => run_one(spec, scene, plan.models, plan.base, firsts.as_ref()),
-                None => TrialOutcome {
-                    success: false,
-                    views_phase1: 0,
-                    views_phase2: 0,
-                    grasp_views: 0,
-                    p_collision: f32::NAN,
-                    rejections: 0,
-                    verdict: "error".into(),
-                    reason: "unknown object".into(),
-                    sim_s: 0.0,
-                    trial_ms: 0.0,
-                },
+                None => TrialOutcome::error("unknown object".into(), 0.0),
             }
         },
         |r| {
