@@ -100,7 +100,7 @@ pub struct ActiveConfig {
     /// Execute a candidate of the planner's repair tier
     /// ([`crate::grasp::PlannerConfig::repair`]) when no grasp type yields
     /// one valid as annealed. Off by default: such a grasp is no grasp, and
-    /// the controller goes on looking (README, Evaluation, "The repair
+    /// the controller goes on looking (firmware/EVALUATION.md, "The repair
     /// tier": executed, they lost nbv trials).
     pub execute_repaired: bool,
 }

@@ -31,8 +31,8 @@ fn evaluate(name: &str) -> (String, String, usize, usize) {
 /// Objects (of the 14) on whose full cloud the planner's top-ranked grasp
 /// must lift: what was measured on 2026-12-22 with the hold test choosing
 /// between the two best (8: bowl_small, bucket, coke, cup1, glass2,
-/// guttering, mug1, toothpaste; 7, without guttering, before it; README,
-/// "Where we stand"; `gazegrasp grasp --scene S --views all` per object).
+/// guttering, mug1, toothpaste; 7, without guttering, before it;
+/// firmware/EVALUATION.md; `gazegrasp grasp --scene S --views all` per object).
 const TOP_LIFTS_FLOOR: usize = 8;
 
 #[test]

@@ -57,9 +57,10 @@ pub struct Config {
     /// α: a trajectory executes only when p_collision < α.
     pub alpha: f32,
     /// β: safety exploration stops when the chosen view's u2 ≤ β. 0.01 by
-    /// default since 2026-12-22: the best of the α/β sweep (nbv 34 of 56
-    /// against 32 at 0.05, seed 1) and no worse over three seeds with both
-    /// strategies (README, "Calibration").
+    /// default since 2026-12-22: the most lifts of the α/β sweep within the
+    /// 5-grasp-view budget (nbv 34 of 56 against 31 at 0.05, seed 1; 0.002
+    /// lifts 37 but takes 5.10 grasp views) and no worse over three seeds
+    /// with both strategies (README, "Calibration").
     pub beta: f32,
     /// CHECKSTOP's minimum number of views before a grasp may be fixed (2).
     pub min_views: u8,
@@ -71,7 +72,7 @@ pub struct Config {
     /// Upper bound on reject cycles before the trial fails (7 since
     /// 2026-12-23; 4 before: over five evaluation seeds, 4 of the 9 nbv
     /// trials that ran out of cycles lift with the three more, 4 slip and 1
-    /// still runs out; README, "Where we stand").
+    /// still runs out; firmware/EVALUATION.md).
     pub max_rejections: u8,
     /// The view-selection strategy.
     pub strategy: Strategy,

@@ -129,7 +129,7 @@ pub struct PlannerConfig {
     /// hold this mass (kg; weight through Γ's centroid, μ = 0.5, ≤ 10 N a
     /// link: [`super::hold`]) before those that are not (their scores lose
     /// [`HOLD_PENALTY`]); 0 skips the test. 0.3 kg, the default since
-    /// 2026-12-22 with `hold_top` = 2 (README, "Where we stand").
+    /// 2026-12-22 with `hold_top` = 2 (firmware/EVALUATION.md).
     pub hold_mass: f32,
     /// How close to a cloud point, m, a link's pad centre must be after the
     /// closure on Γ for the hold test to take the point as one of its
@@ -143,7 +143,7 @@ pub struct PlannerConfig {
     /// Γ it misjudges too often to rerank the whole list (the test of every
     /// candidate lost trials), while between the top two it lifts the full
     /// clouds' top-ranked grasp on 8 of the 14 objects, against 7 without
-    /// it, and nbv's trials from 84 to 86 of 168 (README).
+    /// it, and nbv's trials from 84 to 86 of 168 (firmware/EVALUATION.md).
     pub hold_top: usize,
     /// Weight of the graded hold expert: each judged candidate's score gains
     /// `hold_expert · ln m`, m the largest mass of the hold test's ladder its
@@ -152,8 +152,8 @@ pub struct PlannerConfig {
     /// binary test of `hold_mass` instead; with it on, `hold_mass` only
     /// counts the candidates that hold that much ([`PlanStats::holding`]).
     /// Off by default: 4 on the best ten lifted fewer trials on seed 1 at
-    /// β = 0.05 (nbv 29 against 32 of 56, random 20 against 24; README,
-    /// "Where we stood at β = 0.05").
+    /// β = 0.05 (nbv 29 against 32 of 56, random 20 against 24;
+    /// firmware/EVALUATION.md, "Where we stood at β = 0.05").
     pub hold_expert: f32,
     /// Configuration-model bandwidth, rad.
     pub sigma_config: f32,
@@ -188,8 +188,8 @@ pub struct PlannerConfig {
     /// only where the back was not seen, so that seeing the back changes the
     /// plan (no finger inside a solid whose far side was seen). 0.1 (the
     /// hand's span) is the default since 2026-12-21; over three evaluation
-    /// seeds it left nbv's lead over random views as it was (README, "Where
-    /// we stand"). 0 keeps the assumption everywhere.
+    /// seeds it left nbv's lead over random views as it was
+    /// (firmware/EVALUATION.md). 0 keeps the assumption everywhere.
     pub back_reach: f32,
     /// After stage two, open each finger that penetrates Γ along its closure
     /// line to where it touches ([`Planner::settle_fingers`]) instead of
@@ -199,22 +199,22 @@ pub struct PlannerConfig {
     /// reach it ([`Planner::seat_hand`]): back the open hand off along its
     /// approach until it is clear of Γ and the table, then close each finger
     /// until it touches. Off by default (more valid candidates on the bench,
-    /// no gain in trials: README, "Where we stand").
+    /// no gain in trials: firmware/EVALUATION.md).
     pub seat_hand: bool,
     /// Rank grasps near Γ's centroid (a stand-in for the object's centre of
     /// mass) first: the final score loses `d² / (2 com_sigma²)`, d the
     /// distance of the grasp centre from the centroid across gravity (the
     /// table's normal; in 3-D without a table), m; 0 turns it off. Point
     /// contacts cannot resist the weight's torque about the line through a
-    /// pinch, so grasps far from the centre of mass slip (README, "Where we
-    /// stand": 0.012, 0.02 and 0.03 each lifted nbv from 22 to 23–24 of 56).
+    /// pinch, so grasps far from the centre of mass slip (firmware/
+    /// EVALUATION.md: 0.012, 0.02 and 0.03 each lifted nbv from 22 to 23–24 of 56).
     pub com_sigma: f32,
     /// Judge touching per finger: a candidate is valid when every involved
     /// finger touches Γ with one of its involved links, rather than when half
     /// the involved links do (the default). Suits seated grasps, whose
     /// fingers stop at their first contact with one link on the surface.
     /// Off by default (with `seat_hand`, bench pinch ≈ 230 valid of 300; in
-    /// trials no gain: README, "Where we stand").
+    /// trials no gain: firmware/EVALUATION.md).
     pub touch_fingers: bool,
     /// Repair tier: a stage-two candidate that is invalid as annealed is
     /// seated the way the hand would reach it ([`Planner::seat_hand`]) and
