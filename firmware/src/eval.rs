@@ -657,6 +657,14 @@ fn gap_spread(gaps: &[f64]) -> (f64, f64, f64) {
     (m, sd, sd / k.sqrt())
 }
 
+/// nbv's gap over random pooled over the seeds: the mean of the per-seed
+/// gaps in points, their sample s.d. and the s.e. of the mean
+/// ([`gap_spread`]).
+pub fn pooled_gap(runs: &[SeedRun]) -> (f64, f64, f64) {
+    let gaps: Vec<f64> = runs.iter().map(|r| gap_points(&r.records)).collect();
+    gap_spread(&gaps)
+}
+
 fn successes(records: &[TrialRecord], st: EvalStrategy) -> (usize, usize) {
     let rs = records.iter().filter(|r| r.spec.strategy == st);
     let n = rs.clone().count();
@@ -724,17 +732,15 @@ pub fn seeds_md(runs: &[SeedRun], strategies: &[EvalStrategy]) -> String {
         }
         s.push('\n');
     };
-    let mut gaps = Vec::new();
     for r in runs {
         let g = gap_points(&r.records);
-        gaps.push(g);
         row(&mut s, &r.seed.to_string(), &r.records, fmt_pts(g));
     }
     let all: Vec<TrialRecord> = runs
         .iter()
         .flat_map(|r| r.records.iter().cloned())
         .collect();
-    let (m, sd, se) = gap_spread(&gaps);
+    let (m, sd, se) = pooled_gap(runs);
     let gap = format!(
         "**{}** (s.d. {}, s.e. {})",
         fmt_pts(m),
@@ -779,13 +785,10 @@ pub fn seeds_json(
         m
     };
     let mut per_seed = Vec::new();
-    let mut gaps = Vec::new();
     for r in runs {
         let mut o = serde_json::json!({ "seed": r.seed, "strategies": figures(&r.records) });
         if both {
-            let g = gap_points(&r.records);
-            gaps.push(g);
-            o["gap_points"] = finite_or_null(g);
+            o["gap_points"] = finite_or_null(gap_points(&r.records));
             o["paired"] =
                 serde_json::json!(paired(&r.records, EvalStrategy::Nbv, EvalStrategy::Random));
         }
@@ -797,7 +800,7 @@ pub fn seeds_json(
         .collect();
     let mut pooled = serde_json::json!({ "strategies": figures(&all) });
     if both {
-        let (m, sd, se) = gap_spread(&gaps);
+        let (m, sd, se) = pooled_gap(runs);
         let p = paired(&all, EvalStrategy::Nbv, EvalStrategy::Random);
         pooled["gap_points"] = finite_or_null(m);
         pooled["gap_sd"] = finite_or_null(sd);

@@ -17,7 +17,7 @@ use clap::Args;
 use gazegrasp_core::controller::{Config, Strategy, ViewBudget};
 use gazegrasp_firmware::eval::{
     EvalStrategy, SeedRun, Thresholds, TrialOutcome, TrialRecord, TrialSpec, calibration_json,
-    calibration_md, records_of, run_plan, seeds_json, seeds_md, success_svg, summarise,
+    calibration_md, pooled_gap, records_of, run_plan, seeds_json, seeds_md, success_svg, summarise,
     summary_json, table1_md, trials_csv,
 };
 use gazegrasp_firmware::trial::{
@@ -582,7 +582,6 @@ pub fn run(a: &EvalArgs) -> Result<()> {
     }
     bar.finish_and_clear();
     let elapsed_s = wall.elapsed().as_secs_f64();
-    let pooled = seeds_layout.then(|| seeds_json(&runs, &strategies, elapsed_s));
     if !skipped.is_empty() {
         let mut s = String::new();
         for (p, e) in &skipped {
@@ -620,19 +619,16 @@ pub fn run(a: &EvalArgs) -> Result<()> {
             }
             outln!("{line}");
         }
-        let gap = pooled
-            .as_ref()
-            .and_then(|js| {
-                let p = &js["pooled"];
-                let gap = p["gap_points"].as_f64()?;
-                Some(match (p["gap_sd"].as_f64(), p["gap_se"].as_f64()) {
-                    (Some(sd), Some(se)) => format!(
-                        ": nbv − random {gap:.1} points (s.d. {sd:.1}, s.e. {se:.1} over the seeds)"
-                    ),
-                    _ => format!(": nbv − random {gap:.1} points"),
-                })
-            })
-            .unwrap_or_default();
+        let both =
+            strategies.contains(&EvalStrategy::Nbv) && strategies.contains(&EvalStrategy::Random);
+        let (gap, sd, se) = pooled_gap(&runs);
+        let gap = if !both || !gap.is_finite() {
+            String::new()
+        } else if sd.is_finite() && se.is_finite() {
+            format!(": nbv − random {gap:.1} points (s.d. {sd:.1}, s.e. {se:.1} over the seeds)")
+        } else {
+            format!(": nbv − random {gap:.1} points")
+        };
         outln!("pooled over {} seed(s) (seeds.md){gap}:", runs.len());
     }
     for t in &thresholds {
