@@ -924,6 +924,11 @@ impl<'s, const K: usize, const C: usize> Backend for ActiveVision<'s, K, C> {
         }))
     }
 
+    fn predicted_to_hold(&self, id: GraspId) -> Option<bool> {
+        let g = self.grasps.get(id.0 as usize)?.as_ref()?;
+        self.planner.hold_verdict(&g.candidate)
+    }
+
     fn release_grasp(&mut self, id: GraspId) {
         if let Some(g) = self.grasps.get_mut(id.0 as usize) {
             *g = None;

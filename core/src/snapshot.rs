@@ -26,8 +26,10 @@ use serde::{Deserialize, Serialize};
 /// The first four bytes of every snapshot.
 pub const MAGIC: [u8; 4] = *b"GGSN";
 
-/// The format version this build writes and reads.
-pub const VERSION: u16 = 1;
+/// The format version this build writes and reads. 2 since 2026-12-24: the
+/// controller's `Config` gained `hold_verdict`, so a version-1 image is
+/// refused rather than misread.
+pub const VERSION: u16 = 2;
 
 /// Length of the header.
 pub const HEADER_LEN: usize = 16;

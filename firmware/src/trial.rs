@@ -332,13 +332,16 @@ impl TrialSetup {
     /// ([`ActiveConfig::execute_repaired`]), `query_samples=N` (1 …
     /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them) and
     /// `every_type=on|off` (plan every grasp type and keep the best-scoring
-    /// grasp: [`ActiveConfig::every_grasp_type`]). Nothing is changed when any
-    /// item is refused.
+    /// grasp: [`ActiveConfig::every_grasp_type`]) and `hold_verdict=on|off`
+    /// (the controller's use of the planner's hold verdict:
+    /// [`Config::hold_verdict`]). Nothing is changed when any item is
+    /// refused.
     pub fn apply_planner_options(&mut self, list: &str) -> anyhow::Result<()> {
         let mut planner = self.planner;
         let mut caps = self.capacities;
         let mut every_type = self.active.every_grasp_type;
         let mut execute_repaired = self.active.execute_repaired;
+        let mut hold_verdict = self.controller.hold_verdict;
         for item in list.split(',').map(str::trim).filter(|i| !i.is_empty()) {
             let (key, value) = item
                 .split_once('=')
@@ -405,8 +408,9 @@ impl TrialSetup {
                     caps.query_per_link = caps.query_per_link.max(n);
                 }
                 "every_type" => every_type = on_off()?,
+                "hold_verdict" => hold_verdict = on_off()?,
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, repair, repair_reserve, execute_repaired, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, hold_expert, query_samples, every_type)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, repair, repair_reserve, execute_repaired, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, hold_expert, query_samples, every_type, hold_verdict)"
                 ),
             }
         }
@@ -414,6 +418,7 @@ impl TrialSetup {
         self.capacities = caps;
         self.active.every_grasp_type = every_type;
         self.active.execute_repaired = execute_repaired;
+        self.controller.hold_verdict = hold_verdict;
         Ok(())
     }
 }
@@ -1269,6 +1274,11 @@ mod tests {
         assert!(!s.active.every_grasp_type);
         s.apply_planner_options("every_type=on").unwrap();
         assert!(s.active.every_grasp_type);
+        assert!(!s.controller.hold_verdict);
+        s.apply_planner_options("hold_verdict=on").unwrap();
+        assert!(s.controller.hold_verdict);
+        s.apply_planner_options("hold_verdict=off").unwrap();
+        assert!(!s.controller.hold_verdict);
         assert!(s.planner.repair && !s.active.execute_repaired);
         s.apply_planner_options("repair=off,repair_reserve=50,execute_repaired=on")
             .unwrap();
@@ -1310,12 +1320,18 @@ mod tests {
             // A good item before a bad one is not applied either.
             "com_sigma=0.5,seat_hand=2",
             "every_type=on,bogus=1",
+            "hold_verdict=1",
+            "hold_verdict=on,hold_top=x",
         ] {
             let mut s = setup();
-            let before = (s.planner, s.capacities, s.active);
+            let before = (s.planner, s.capacities, s.active, s.controller);
             let e = s.apply_planner_options(bad).unwrap_err().to_string();
             assert!(!e.is_empty());
-            assert_eq!((s.planner, s.capacities, s.active), before, "{bad}: {e}");
+            assert_eq!(
+                (s.planner, s.capacities, s.active, s.controller),
+                before,
+                "{bad}: {e}"
+            );
         }
     }
 }

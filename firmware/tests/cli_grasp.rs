@@ -31,6 +31,7 @@ fn planner_options_reach_the_plan_and_bad_ones_are_refused() {
     assert_ne!(plain["score"], short["score"]);
     for (bad, key) in [
         ("every_type=on", "every_type"),
+        ("hold_verdict=on", "hold_verdict"),
         ("hold_touch=-1", "hold_touch"),
         ("warp=9", "warp"),
     ] {

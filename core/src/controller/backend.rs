@@ -246,6 +246,14 @@ pub trait Backend {
         })
     }
 
+    /// The grasp planner's verdict, made when it planned the grasp, on
+    /// whether the grasp's contacts hold the object (the planner's hold
+    /// test); `None` when it made none (no test, or no such grasp). The
+    /// controller uses it with [`super::Config::hold_verdict`].
+    fn predicted_to_hold(&self, _id: GraspId) -> Option<bool> {
+        None
+    }
+
     /// Map and cloud statistics.
     fn map_stats(&self) -> MapStats;
 

@@ -74,6 +74,20 @@ pub struct Config {
     /// trials that ran out of cycles lift with the three more, 4 slip and 1
     /// still runs out; firmware/EVALUATION.md).
     pub max_rejections: u8,
+    /// Use the grasp planner's hold verdict ([`Backend::predicted_to_hold`]),
+    /// where it gives one: a grasp predicted to slip is no Ω for the next
+    /// view, which is then chosen by information gain as when no grasp is
+    /// found (Alg 2 aims at contacts the grasp is not expected to hold by),
+    /// and τ* is the argmax of κ among the grasps of T predicted to hold,
+    /// over all of T only when none is — the middle ground between the
+    /// safest path and a good grip that the paper's Sec. V leaves to future
+    /// work. Off by default, the controller is the paper's Alg 1 and 5 as
+    /// written: on, over seven evaluation seeds nbv lifted 195 of 392
+    /// trials against 199 and random 153 against 151, a gap of 10.7 points
+    /// against 12.2 (firmware/EVALUATION.md, 2026-12-24).
+    ///
+    /// [`Backend::predicted_to_hold`]: super::Backend::predicted_to_hold
+    pub hold_verdict: bool,
     /// The view-selection strategy.
     pub strategy: Strategy,
     /// Retries of a failed or timed-out camera capture or arm move.
@@ -95,6 +109,7 @@ impl Default for Config {
             max_views: 7,
             max_safety_views: 8,
             max_rejections: 7,
+            hold_verdict: false,
             strategy: Strategy::Nbv,
             device_retries: 2,
             move_timeout: Duration::from_secs(20),

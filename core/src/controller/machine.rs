@@ -22,6 +22,12 @@
 //! τ, Ω ← findGrasp(Γ, G), T ← T + τ, until CHECKSTOP = (|V| ≥ 2 ∧ |T| ≥ 1) ∨
 //! |V| ≥ 7. Then τ* = argmin_{τ∈T} p(τ|Λ).
 //!
+//! With [`Config::hold_verdict`] (off by default) the planner's hold verdict
+//! ([`Backend::predicted_to_hold`]) refines both: a grasp predicted to slip
+//! joins T but is no Ω (the next view is Eq 14's, as with no grasp), and
+//! τ* is the argmin of p among the grasps of T predicted to hold, among all
+//! of T only when none is.
+//!
 //! Phase 2 (Alg 3/4): choose ξ, value = argmax/max u2 over the visible part of
 //! Λc(τ*), capture, integrate; stop when value ≤ β. Then p = p(τ*|Λ).
 //!
@@ -904,8 +910,14 @@ impl<B: Backend> Controller<B> {
                     self.emit(Event::NoGrasp);
                     return;
                 }
-                self.state.latest = Some(r.id);
-                self.state.phase = Phase::ContactNbv;
+                if self.predicted_to_slip(r.id) {
+                    // Ω = ∅: the next view is chosen by information gain.
+                    self.state.latest = None;
+                    self.state.phase = Phase::Explore;
+                } else {
+                    self.state.latest = Some(r.id);
+                    self.state.phase = Phase::ContactNbv;
+                }
                 self.emit(Event::GraspFound {
                     grasp: r.id,
                     score: r.score,
@@ -919,6 +931,12 @@ impl<B: Backend> Controller<B> {
             }
             Err(_) => self.fail(FailReason::Backend),
         }
+    }
+
+    /// The planner predicted grasp `g` to slip, and the controller is told
+    /// to use that ([`Config::hold_verdict`]).
+    fn predicted_to_slip(&self, g: GraspId) -> bool {
+        self.config.hold_verdict && self.backend.predicted_to_hold(g) == Some(false)
     }
 
     /// CHECKSTOP (Alg 1) and its baseline variants.
@@ -958,8 +976,9 @@ impl<B: Backend> Controller<B> {
         // argmin p ⇔ argmax κ = ln(1 − p). κ does not saturate where p
         // rounds to 1.0 in f32, so paths that are all but certain to collide
         // still rank, by how many of their voxels are unseen or occupied;
-        // ties (p = 0 most often) go to the earliest plan.
-        let mut best: Option<(GraspId, f64)> = None;
+        // ties (p = 0 most often) go to the earliest plan. With the hold
+        // verdict, the plans predicted to hold rank first.
+        let mut best: Option<(GraspId, (bool, f64))> = None;
         for i in 0..self.state.trajectories.len() {
             let g = self.state.trajectories[i];
             let k = match self.backend.collision_log(g) {
@@ -970,9 +989,10 @@ impl<B: Backend> Controller<B> {
                     return;
                 }
             };
+            let key = (!self.predicted_to_slip(g), k);
             match best {
-                Some((_, b)) if k <= b => {}
-                _ => best = Some((g, k)),
+                Some((_, b)) if key <= b => {}
+                _ => best = Some((g, key)),
             }
         }
         let Some((g, _)) = best else {

@@ -7,7 +7,8 @@
 //!   (Alg 1, view by Alg 2: head, u1 or u2)  (Alg 3/4)
 //! ```
 //! `Explore` is phase 1 while no grasp is known (Ω = ∅: information-gain views,
-//! Eq 14); `ContactNbv` is phase 1 once a grasp is known (contact views, Eq 6).
+//! Eq 14), or the latest is predicted to slip (`Config::hold_verdict`);
+//! `ContactNbv` is phase 1 once a grasp is known (contact views, Eq 6).
 //! Any phase can end in `Failed(reason)`.
 
 /// Why a trial ended without a grasp.

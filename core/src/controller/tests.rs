@@ -40,6 +40,8 @@ struct Fake {
     p_error: Option<BackendError>,
     /// κ of each grasp (by id) where given; else derived from p.
     kappa: Vec<f64>,
+    /// The planner's hold verdict of each grasp (by id) where given.
+    holds: Vec<Option<bool>>,
 }
 
 impl Fake {
@@ -68,6 +70,7 @@ impl Fake {
             utility_error: None,
             p_error: None,
             kappa: Vec::new(),
+            holds: Vec::new(),
         }
     }
 
@@ -168,6 +171,9 @@ impl Backend for Fake {
             Some(&k) => k,
             None => libm::log(1.0 - p as f64),
         })
+    }
+    fn predicted_to_hold(&self, id: GraspId) -> Option<bool> {
+        self.holds.get(id.0 as usize).copied().flatten()
     }
     fn map_stats(&self) -> MapStats {
         MapStats::default()
@@ -366,6 +372,56 @@ fn paths_whose_p_rounds_to_one_are_ranked_by_kappa() {
     // A tie keeps the earlier plan, as p's own order did.
     assert_eq!(first_chosen(std::vec![-30.0, -30.0]), (GraspId(0), 1.0));
     assert_eq!(first_chosen(Vec::new()), (GraspId(0), 1.0));
+}
+
+/// With [`Config::hold_verdict`], a grasp the planner predicts to slip is no
+/// Ω (the next view is chosen by information gain, as with no grasp) and
+/// ranks after the grasps predicted to hold when τ* is chosen, whatever its
+/// κ; when every grasp of T is predicted to slip, κ alone decides. Without
+/// it the verdict is ignored (Alg 1 as written).
+#[test]
+fn grasps_predicted_to_slip_are_no_omega_and_rank_after_those_that_hold() {
+    let run = |holds: Vec<Option<bool>>, hold_verdict: bool| {
+        let mut fake = Fake::new(34);
+        fake.holds = holds;
+        let config = Config {
+            alpha: 0.2,
+            beta: 0.05,
+            hold_verdict,
+            ..Config::default()
+        };
+        let mut c = ctrl(fake, config);
+        let trace = drive(&mut c, &mut Faults::default());
+        let chosen = events(&trace)
+            .into_iter()
+            .find_map(|e| match e {
+                Event::Chosen { grasp, .. } => Some(grasp),
+                _ => None,
+            })
+            .unwrap();
+        (chosen_views(&trace)[1].1, chosen)
+    };
+    // Grasp 0 (after view 1) has the lower p at CHECKSTOP (0.3 against 0.5).
+    let slip_then_hold = std::vec![Some(false), Some(true)];
+    assert_eq!(
+        run(slip_then_hold.clone(), true),
+        (ViewRule::Gain, GraspId(1))
+    );
+    assert_eq!(run(slip_then_hold, false), (ViewRule::Contact, GraspId(0)));
+    // Both predicted to slip: information gain, then κ alone.
+    assert_eq!(
+        run(std::vec![Some(false), Some(false)], true),
+        (ViewRule::Gain, GraspId(0))
+    );
+    // No verdict counts as holding.
+    assert_eq!(
+        run(std::vec![None, Some(true)], true),
+        (ViewRule::Contact, GraspId(0))
+    );
+    assert_eq!(
+        run(std::vec![Some(true), Some(false)], true),
+        (ViewRule::Contact, GraspId(0))
+    );
 }
 
 #[test]

@@ -514,6 +514,23 @@ impl Planner {
         }
     }
 
+    /// The hold test's verdict on a candidate this planner ranked: `true`
+    /// when its contacts on Γ were predicted to hold
+    /// [`PlannerConfig::hold_mass`], `false` when they were not or the test
+    /// did not judge it (it then lost [`HOLD_PENALTY`]); `None` when the
+    /// test was off (`hold_mass` = 0) or graded (`hold_expert` > 0: no
+    /// pass or fail). A candidate's score without the penalty lies far
+    /// above −[`HOLD_PENALTY`]/2 (−24 to −103 over every plan of the seed-1
+    /// and seed-2 evaluations; the penalised ones −1024 to −1103), so the
+    /// score tells the two apart.
+    pub fn hold_verdict(&self, c: &Candidate) -> Option<bool> {
+        let graded = self.cfg.hold_expert > 0.0 && self.cfg.hold_expert.is_finite();
+        if graded || !(self.cfg.hold_mass > 0.0) {
+            return None;
+        }
+        Some(c.score > -0.5 * HOLD_PENALTY)
+    }
+
     /// Plans grasps of the learned type `model` on `cloud`, writing up to
     /// `out.len()` ranked candidates (best first) and returning how many.
     ///

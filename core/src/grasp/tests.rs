@@ -902,12 +902,18 @@ fn the_hold_test_reranks_without_changing_the_candidates() {
                 .iter()
                 .map(|c| planner.holds(&m, ws, &cloud, c, &target))
                 .collect();
-            (out, s, holds)
+            let verdicts: Vec<Option<bool>> = out.iter().map(|c| planner.hold_verdict(c)).collect();
+            (out, s, holds, verdicts)
         })
     };
-    let (plain, s0, _) = run(0.0);
-    let (tested, s1, holds) = run(0.1);
+    let (plain, s0, _, plain_verdicts) = run(0.0);
+    let (tested, s1, holds, verdicts) = run(0.1);
     assert_eq!(s0.holding, 0);
+    // The verdict the controller reads back from a ranked candidate: none
+    // without the test, the test's own otherwise.
+    assert!(plain_verdicts.iter().all(|v| v.is_none()));
+    let want: Vec<Option<bool>> = holds.iter().map(|&h| Some(h)).collect();
+    assert_eq!(verdicts, want);
     assert_eq!(plain.len(), tested.len());
     assert_eq!(s1.holding, holds.iter().filter(|&&h| h).count());
     // Some hold and some do not: the test separates them.
@@ -927,7 +933,7 @@ fn the_hold_test_reranks_without_changing_the_candidates() {
     }
     assert!(tested.windows(2).all(|w| w[0].score >= w[1].score));
     // A heavier object: no more candidates hold than for a lighter one.
-    let (_, s2, _) = run(2.0);
+    let (_, s2, _, _) = run(2.0);
     assert!(s2.holding <= s1.holding);
     // The test takes its contacts within `hold_touch` of the pads: with none
     // in reach nothing holds, and every score loses the penalty.
@@ -1222,6 +1228,10 @@ fn the_graded_hold_expert_adds_its_weight_times_ln_capacity_to_the_judged_candid
                 .iter()
                 .map(|c| planner.hold_capacity(&m, ws, &cloud, c, &target))
                 .collect();
+            // A graded score is no pass or fail.
+            if hold_expert > 0.0 {
+                assert!(out.iter().all(|c| planner.hold_verdict(c).is_none()));
+            }
             (out, s, kg)
         })
     };

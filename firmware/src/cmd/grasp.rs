@@ -41,7 +41,7 @@ pub struct GraspArgs {
     #[arg(long, value_name = "GRASP.json")]
     pub out: Option<std::path::PathBuf>,
     /// Planner options, as `run`'s `--planner` (`hold_mass=0.3,…`; not
-    /// `every_type`, which is the controller's).
+    /// `every_type` or `hold_verdict`, which are the controller's).
     #[arg(long, value_name = "K=V,…")]
     pub planner: Option<String>,
 }
@@ -72,9 +72,13 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
     if let Some(list) = &args.planner {
         let mut setup = gazegrasp_firmware::trial::TrialSetup::new(scene.clone(), args.seed);
         let every_type = setup.active.every_grasp_type;
+        let hold_verdict = setup.controller.hold_verdict;
         setup.apply_planner_options(list)?;
         if setup.active.every_grasp_type != every_type {
             anyhow::bail!("every_type is a controller option; `grasp` plans the types of --type");
+        }
+        if setup.controller.hold_verdict != hold_verdict {
+            anyhow::bail!("hold_verdict is a controller option; `grasp` runs no controller");
         }
         planner.cfg = gazegrasp_core::grasp::PlannerConfig {
             table: planner.cfg.table,
