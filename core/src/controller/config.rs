@@ -77,14 +77,14 @@ pub struct Config {
     /// Use the grasp planner's hold verdict ([`Backend::predicted_to_hold`]),
     /// where it gives one: a grasp predicted to slip is no Ω for the next
     /// view, which is then chosen by information gain as when no grasp is
-    /// found (Alg 2 aims at contacts the grasp is not expected to hold by),
+    /// found (rather than aimed by Alg 2 at contacts not expected to hold),
     /// and τ* is the argmax of κ among the grasps of T predicted to hold,
     /// over all of T only when none is — the middle ground between the
-    /// safest path and a good grip that the paper's Sec. V leaves to future
-    /// work. Off by default, the controller is the paper's Alg 1 and 5 as
-    /// written: on, over seven evaluation seeds nbv lifted 195 of 392
-    /// trials against 199 and random 153 against 151, a gap of 10.7 points
-    /// against 12.2 (firmware/EVALUATION.md, 2026-12-24).
+    /// safest path and a good grip that the paper's results (Sec. IV-B)
+    /// leave to future work. Off by default, the controller is the paper's
+    /// Alg 1 and 5 as written: on, over seven evaluation seeds nbv lifted
+    /// 195 of 392 trials against 199 and random 153 against 151, a gap of
+    /// 10.7 points against 12.2 (firmware/EVALUATION.md, 2026-12-24).
     ///
     /// [`Backend::predicted_to_hold`]: super::Backend::predicted_to_hold
     pub hold_verdict: bool,
