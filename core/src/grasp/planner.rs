@@ -524,11 +524,17 @@ impl Planner {
     /// and seed-2 evaluations; the penalised ones −1024 to −1103), so the
     /// score tells the two apart.
     pub fn hold_verdict(&self, c: &Candidate) -> Option<bool> {
-        let graded = self.cfg.hold_expert > 0.0 && self.cfg.hold_expert.is_finite();
-        if graded || !(self.cfg.hold_mass > 0.0) {
+        if self.hold_graded() || !(self.cfg.hold_mass > 0.0) {
             return None;
         }
         Some(c.score > -0.5 * HOLD_PENALTY)
+    }
+
+    /// The graded hold expert is on ([`PlannerConfig::hold_expert`] > 0):
+    /// judged candidates gain `hold_expert · ln kg` instead of passing or
+    /// failing.
+    fn hold_graded(&self) -> bool {
+        self.cfg.hold_expert > 0.0 && self.cfg.hold_expert.is_finite()
     }
 
     /// Plans grasps of the learned type `model` on `cloud`, writing up to
@@ -731,7 +737,7 @@ impl Planner {
             k => k.min(n),
         };
         let up = self.cfg.table.map_or(Vec3::z(), |t| t.normal);
-        let graded = self.cfg.hold_expert > 0.0 && self.cfg.hold_expert.is_finite();
+        let graded = self.hold_graded();
         let mass = if graded { 1.0 } else { self.cfg.hold_mass };
         if (graded || self.cfg.hold_mass > 0.0)
             && let Some(target) = super::hold::HoldTarget::of_cloud(cloud, up, mass)
