@@ -28,6 +28,9 @@ pub enum EvalStrategy {
     Full,
     /// One view, then grasp.
     Single,
+    /// The ablation of the contact phase: uniform phase-1 views, nbv's
+    /// safety phase ([`gazegrasp_core::controller::Strategy::SafetyOnly`]).
+    SafetyOnly,
 }
 
 impl EvalStrategy {
@@ -38,6 +41,7 @@ impl EvalStrategy {
             EvalStrategy::Random => "random",
             EvalStrategy::Full => "full",
             EvalStrategy::Single => "single",
+            EvalStrategy::SafetyOnly => "safety_only",
         }
     }
 
@@ -48,6 +52,7 @@ impl EvalStrategy {
             "random" => Some(EvalStrategy::Random),
             "full" => Some(EvalStrategy::Full),
             "single" => Some(EvalStrategy::Single),
+            "safety_only" => Some(EvalStrategy::SafetyOnly),
             _ => None,
         }
     }
@@ -637,6 +642,38 @@ pub fn paired(records: &[TrialRecord], a: EvalStrategy, b: EvalStrategy) -> Pair
     p
 }
 
+/// The exact two-sided sign test of a paired comparison: the probability,
+/// were either strategy as likely to be the one that lifts a discordant
+/// trial, of a split of the `only_first + only_second` discordant trials at
+/// least as uneven as this one (1 with none).
+pub fn sign_test_p(p: &Paired) -> f64 {
+    let n = p.only_first + p.only_second;
+    let k = p.only_first.min(p.only_second);
+    if n == 0 {
+        return 1.0;
+    }
+    // ln of Binomial(n, ½)'s pmf at 0, 1, …, k, summed from the tail.
+    let mut ln_pmf = -(n as f64) * core::f64::consts::LN_2;
+    let mut tail = 0.0;
+    for i in 0..=k {
+        tail += ln_pmf.exp();
+        ln_pmf += ((n - i) as f64 / (i + 1) as f64).ln();
+    }
+    (2.0 * tail).min(1.0)
+}
+
+/// The strategies other than nbv, each paired against nbv, when nbv ran.
+fn against_nbv(strategies: &[EvalStrategy]) -> Vec<EvalStrategy> {
+    if !strategies.contains(&EvalStrategy::Nbv) {
+        return Vec::new();
+    }
+    strategies
+        .iter()
+        .copied()
+        .filter(|s| *s != EvalStrategy::Nbv)
+        .collect()
+}
+
 /// nbv's success minus random's, in percentage points (NaN without both).
 fn gap_points(records: &[TrialRecord]) -> f64 {
     let n = summarise(records, EvalStrategy::Nbv, None).success_rate;
@@ -687,7 +724,9 @@ fn fmt_pts(x: f64) -> String {
 /// `seeds.md`: per base seed and pooled, each strategy's successes and
 /// grasp views; with nbv and random, the gap in points (pooled: the mean of
 /// the per-seed gaps, with their s.d. and the s.e. of the mean) and the
-/// paired counts (trials lifted by only nbv, only random, both, neither).
+/// paired counts (trials lifted by only nbv, only random, both, neither);
+/// with nbv, every other strategy paired against it over all seeds, with
+/// the sign test's p ([`sign_test_p`]).
 pub fn seeds_md(runs: &[SeedRun], strategies: &[EvalStrategy]) -> String {
     let both =
         strategies.contains(&EvalStrategy::Nbv) && strategies.contains(&EvalStrategy::Random);
@@ -755,6 +794,30 @@ pub fn seeds_md(runs: &[SeedRun], strategies: &[EvalStrategy]) -> String {
          object, trial and seed. Paper (real robot): nbv 80.4 %, random 64.3 % (16.1 \
          points), 4.92 grasp views.\n",
     );
+    let others = against_nbv(strategies);
+    if !others.is_empty() {
+        s.push_str(
+            "\n## Paired against nbv, all seeds\n\n| strategy | only nbv | only it | both | \
+             neither | sign test p |\n|---|---|---|---|---|---|\n",
+        );
+        for st in others {
+            let p = paired(&all, EvalStrategy::Nbv, st);
+            let _ = writeln!(
+                s,
+                "| {} | {} | {} | {} | {} | {:.3} |",
+                st.name(),
+                p.only_first,
+                p.only_second,
+                p.both,
+                p.neither,
+                sign_test_p(&p)
+            );
+        }
+        s.push_str(
+            "\nThe sign test is exact and two-sided, over the trials only one of the \
+             two lifted.\n",
+        );
+    }
     s
 }
 
@@ -806,6 +869,18 @@ pub fn seeds_json(
         pooled["gap_sd"] = finite_or_null(sd);
         pooled["gap_se"] = finite_or_null(se);
         pooled["paired"] = serde_json::json!(p);
+    }
+    let others = against_nbv(strategies);
+    if !others.is_empty() {
+        let mut m = serde_json::Map::new();
+        for st in others {
+            let p = paired(&all, EvalStrategy::Nbv, st);
+            m.insert(
+                st.name().into(),
+                serde_json::json!({ "paired": p, "sign_test_p": sign_test_p(&p) }),
+            );
+        }
+        pooled["against_nbv"] = serde_json::Value::Object(m);
     }
     serde_json::json!({
         "seeds": runs.iter().map(|r| r.seed).collect::<Vec<_>>(),
@@ -1056,6 +1131,72 @@ mod tests {
             EvalStrategy::Nbv,
         );
         assert!(md.contains(&format!("| **all** | {k}/{n} (")), "{md}");
+    }
+
+    #[test]
+    fn sign_test_of_known_splits() {
+        let p = |a, b| {
+            sign_test_p(&Paired {
+                only_first: a,
+                only_second: b,
+                both: 7,
+                neither: 3,
+            })
+        };
+        // Exact values: 2·Σ_{i≤k} C(n, i)/2ⁿ.
+        assert_eq!(p(0, 0), 1.0);
+        assert_eq!(p(1, 1), 1.0);
+        assert!((p(5, 0) - 0.0625).abs() < 1e-12);
+        assert!((p(3, 10) - 0.092_285_156_25).abs() < 1e-12);
+        assert!((p(30, 21) - 0.262_437_535_711).abs() < 1e-9);
+        // Large n stays finite (no 2⁻ⁿ underflow at the start of the sum).
+        assert!((p(600, 500) - 0.002_819_544_991).abs() < 1e-9);
+        assert_eq!(p(30, 21), p(21, 30));
+    }
+
+    #[test]
+    fn seeds_pair_every_other_strategy_against_nbv() {
+        let objs: Vec<String> = ["mug1", "coke"].iter().map(|s| s.to_string()).collect();
+        let st = [
+            EvalStrategy::Nbv,
+            EvalStrategy::SafetyOnly,
+            EvalStrategy::Random,
+        ];
+        let runs: Vec<SeedRun> = [3u64, 4]
+            .iter()
+            .map(|&seed| SeedRun {
+                seed,
+                records: run_plan(&objs, 3, &st, &[T], seed, 2, fake, |_| {}),
+            })
+            .collect();
+        let js = seeds_json(&runs, &st, 1.0);
+        let all: Vec<TrialRecord> = runs.iter().flat_map(|r| r.records.clone()).collect();
+        let md = seeds_md(&runs, &st);
+        for other in [EvalStrategy::SafetyOnly, EvalStrategy::Random] {
+            let p = paired(&all, EvalStrategy::Nbv, other);
+            assert_eq!(p.only_first + p.only_second + p.both + p.neither, 12);
+            let o = &js["pooled"]["against_nbv"][other.name()];
+            assert_eq!(o["paired"], serde_json::json!(p));
+            assert_eq!(o["sign_test_p"].as_f64().unwrap(), sign_test_p(&p));
+            let line = format!(
+                "| {} | {} | {} | {} | {} |",
+                other.name(),
+                p.only_first,
+                p.only_second,
+                p.both,
+                p.neither
+            );
+            assert!(md.contains(&line), "{md}");
+        }
+        assert!(js["pooled"]["against_nbv"].get("nbv").is_none());
+        // Without nbv there is nothing to pair against.
+        let st2 = [EvalStrategy::Random, EvalStrategy::SafetyOnly];
+        assert!(
+            seeds_json(&runs, &st2, 1.0)["pooled"]
+                .get("against_nbv")
+                .is_none()
+        );
+        assert!(!seeds_md(&runs, &st2).contains("Paired against nbv"));
     }
 
     #[test]

@@ -28,6 +28,13 @@ pub enum Strategy {
     },
     /// One view (head(Ξ)), then grasp; no safety phase.
     Single,
+    /// An ablation of the contact phase: phase-1 views drawn uniformly from
+    /// Ξ − V after head(Ξ), in place of Alg 2's argmax of u1 or Eq 14, under
+    /// nbv's CHECKSTOP and without a budget; then nbv's own safety phase
+    /// (Alg 4 and β), α test and reject cycles. Against nbv it measures what
+    /// the contact-based views are worth once the path is made safe; against
+    /// the random baseline, what the safety phase is worth.
+    SafetyOnly,
 }
 
 impl Strategy {
@@ -38,6 +45,7 @@ impl Strategy {
             Strategy::Random { .. } => "random",
             Strategy::Full { .. } => "full",
             Strategy::Single => "single",
+            Strategy::SafetyOnly => "safety_only",
         }
     }
 }

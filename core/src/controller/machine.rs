@@ -815,7 +815,7 @@ impl<B: Backend> Controller<B> {
     fn has_safety_phase(&self) -> bool {
         matches!(
             self.config.strategy,
-            Strategy::Nbv | Strategy::Random { .. }
+            Strategy::Nbv | Strategy::Random { .. } | Strategy::SafetyOnly
         )
     }
 
@@ -845,7 +845,7 @@ impl<B: Backend> Controller<B> {
                         }
                     }
                 }
-                Strategy::Random { .. } => {
+                Strategy::Random { .. } | Strategy::SafetyOnly => {
                     self.random_view(cands).map(|v| (v, ViewRule::Random, 0.0))
                 }
                 Strategy::Full { views } => {
@@ -951,7 +951,9 @@ impl<B: Backend> Controller<B> {
         let checkstop = (v >= min && t >= 1) || v >= max;
         let exhausted = self.candidates().is_empty();
         match self.config.strategy {
-            Strategy::Nbv | Strategy::Random { budget: None } => checkstop || exhausted,
+            Strategy::Nbv | Strategy::Random { budget: None } | Strategy::SafetyOnly => {
+                checkstop || exhausted
+            }
             Strategy::Random { budget: Some(b) } => {
                 (checkstop && self.state.views_phase1 >= b.phase1) || exhausted
             }
@@ -1188,10 +1190,7 @@ impl<B: Backend> Controller<B> {
             self.fail(FailReason::AllRejected);
             return;
         }
-        let more_views = matches!(
-            self.config.strategy,
-            Strategy::Nbv | Strategy::Random { .. }
-        ) && !self.candidates().is_empty();
+        let more_views = self.has_safety_phase() && !self.candidates().is_empty();
         if !more_views {
             if self.state.trajectories.is_empty() {
                 self.fail(FailReason::AllRejected);

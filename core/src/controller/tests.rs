@@ -738,6 +738,80 @@ fn budgeted_random_takes_a_phase_two_budget_above_the_per_phase_guard() {
     assert!(c.summary().views_phase2 <= 2, "{:?}", c.summary());
 }
 
+/// The ablation of the contact phase: phase-1 views uniform after head(Ξ)
+/// (never Alg 2's u1 nor Eq 14), then nbv's own safety phase: Alg 4's argmax
+/// while u2 > β, α's test, and reject cycles that restart phase 1.
+#[test]
+fn safety_only_draws_phase_one_views_and_keeps_the_safety_phase() {
+    let config = Config {
+        strategy: Strategy::SafetyOnly,
+        alpha: 0.2,
+        beta: 0.05,
+        ..Config::default()
+    };
+    let mut c = ctrl(Fake::new(34), config);
+    let trace = drive(&mut c, &mut Faults::default());
+    let views = chosen_views(&trace);
+    assert_eq!(views[0], (0, ViewRule::Head));
+    // CHECKSTOP as nbv's (two views, |T| ≥ 1): one drawn view.
+    assert_eq!(views[1].1, ViewRule::Random);
+    // Safety views as in nbv_happy_path_follows_algorithm_5: three, each
+    // Alg 4's argmax (the fake's best view has the scripted value).
+    let safety: Vec<_> = views[2..].to_vec();
+    assert_eq!(safety.len(), 3);
+    assert!(safety.iter().all(|v| v.1 == ViewRule::Safety), "{views:?}");
+    let u = c.backend().utility_calls.clone();
+    assert!(
+        !u.iter()
+            .any(|w| matches!(w, Utility::Contact(_) | Utility::ObjectGain)),
+        "{u:?}"
+    );
+    assert_eq!(
+        u.iter()
+            .filter(|w| matches!(w, Utility::SafetyGain(_)))
+            .count(),
+        3
+    );
+    assert_eq!(c.phase(), Phase::Done);
+    assert_eq!(c.summary().p_collision, Some(0.0));
+    // Its views are drawn from the controller's seeded stream.
+    let mut c2 = ctrl(Fake::new(34), config);
+    assert_eq!(chosen_views(&drive(&mut c2, &mut Faults::default())), views);
+
+    // Unsafe paths are rejected (no budget makes it execute, unlike the
+    // random baseline) and phase 1 restarts with a drawn view.
+    let mut fake = Fake::new(34);
+    fake.p_initial = std::vec![0.9; 64];
+    fake.p_step = 0.0;
+    let mut c = ctrl(
+        fake,
+        Config {
+            strategy: Strategy::SafetyOnly,
+            max_rejections: 1,
+            ..Config::default()
+        },
+    );
+    let trace = drive(&mut c, &mut Faults::default());
+    let ev = events(&trace);
+    assert_eq!(c.phase(), Phase::Failed(FailReason::AllRejected));
+    assert!(
+        !ev.iter()
+            .any(|e| matches!(e, Event::Decision { execute: true, .. }))
+    );
+    let idx = ev
+        .iter()
+        .position(|e| matches!(e, Event::Rejected { .. }))
+        .unwrap();
+    let next = ev[idx..]
+        .iter()
+        .find_map(|e| match e {
+            Event::ViewChosen { rule, .. } => Some(*rule),
+            _ => None,
+        })
+        .unwrap();
+    assert_eq!(next, ViewRule::Random);
+}
+
 #[test]
 fn full_and_single_strategies_skip_the_safety_phase() {
     let mut c = ctrl(

@@ -17,7 +17,7 @@ pub struct ConsoleArgs {
     /// Trial seed (`reset SEED` changes it).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// View-selection strategy: nbv, random, full or single.
+    /// View-selection strategy: nbv, random, full, single or safety_only.
     #[arg(long, default_value = "nbv")]
     pub strategy: String,
     /// View budget of the random strategy, `P1,P2`.

@@ -44,7 +44,9 @@ pub struct EvalArgs {
     /// Trials per object (each with its own object pose).
     #[arg(long, default_value_t = 4)]
     pub trials: u32,
-    /// Comma-separated strategies: nbv, random, full, single.
+    /// Comma-separated strategies: nbv, random, full, single, safety_only
+    /// (the ablation of the contact phase: uniform phase-1 views, nbv's
+    /// safety phase).
     #[arg(long, default_value = "nbv,random")]
     pub strategies: String,
     /// Base seed: a trial's seed is derived from (seed, object, trial).
@@ -143,8 +145,9 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
 pub fn parse_strategies(s: &str) -> Result<Vec<EvalStrategy>> {
     let mut out = Vec::new();
     for name in s.split(',').map(str::trim).filter(|x| !x.is_empty()) {
-        let st = EvalStrategy::parse(name)
-            .ok_or_else(|| anyhow!("unknown strategy {name:?}: use nbv, random, full or single"))?;
+        let st = EvalStrategy::parse(name).ok_or_else(|| {
+            anyhow!("unknown strategy {name:?}: use nbv, random, full, single or safety_only")
+        })?;
         if !out.contains(&st) {
             out.push(st);
         }
@@ -201,6 +204,7 @@ fn strategy_of(spec: &TrialSpec) -> Strategy {
         },
         EvalStrategy::Full => Strategy::Full { views: 7 },
         EvalStrategy::Single => Strategy::Single,
+        EvalStrategy::SafetyOnly => Strategy::SafetyOnly,
     }
 }
 
@@ -659,7 +663,45 @@ pub fn run(a: &EvalArgs) -> Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::parse_seeds;
+    use super::{parse_seeds, parse_strategies, strategy_of};
+    use gazegrasp_firmware::eval::{EvalStrategy, Thresholds, TrialSpec};
+
+    #[test]
+    fn strategy_lists_parse_in_order_and_map_to_the_controller() {
+        assert_eq!(
+            parse_strategies("nbv, safety_only,random,nbv").unwrap(),
+            vec![
+                EvalStrategy::Nbv,
+                EvalStrategy::SafetyOnly,
+                EvalStrategy::Random
+            ]
+        );
+        for bad in ["", ",", "nbv,greedy", "safety"] {
+            assert!(parse_strategies(bad).is_err(), "{bad:?}");
+        }
+        for st in [
+            EvalStrategy::Nbv,
+            EvalStrategy::Random,
+            EvalStrategy::Full,
+            EvalStrategy::Single,
+            EvalStrategy::SafetyOnly,
+        ] {
+            assert_eq!(EvalStrategy::parse(st.name()), Some(st));
+            let spec = TrialSpec {
+                object: "mug1".into(),
+                trial: 0,
+                strategy: st,
+                seed: 1,
+                thresholds: Thresholds {
+                    alpha: 0.1,
+                    beta: 0.01,
+                },
+                budget: None,
+            };
+            // The controller's strategy carries the same name.
+            assert_eq!(strategy_of(&spec).name(), st.name());
+        }
+    }
 
     #[test]
     fn seed_lists_take_ranges_and_single_seeds() {

@@ -17,7 +17,8 @@ pub struct RunArgs {
     /// The trial's seed (object pose jitter, camera noise, planner, RANSAC).
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// View selection: nbv (the paper's), random, full (7 views), single.
+    /// View selection: nbv (the paper's), random, full (7 views), single,
+    /// safety_only (uniform phase-1 views, then nbv's safety phase).
     #[arg(long, default_value = "nbv")]
     pub strategy: String,
     /// Random strategy only: phase-1 and phase-2 view budget, e.g. 3,2.
@@ -75,6 +76,11 @@ impl Default for RunArgs {
 
 /// Parses a strategy name (and an optional `P1,P2` budget for random).
 pub fn parse_strategy(name: &str, budget: Option<&str>) -> anyhow::Result<Strategy> {
+    if budget.is_some() && name != "random" {
+        return Err(anyhow!(
+            "--budget is the random strategy's view budget; strategy {name:?} takes none"
+        ));
+    }
     Ok(match name {
         "nbv" => Strategy::Nbv,
         "random" => {
@@ -100,9 +106,10 @@ pub fn parse_strategy(name: &str, budget: Option<&str>) -> anyhow::Result<Strate
         }
         "full" => Strategy::Full { views: 7 },
         "single" => Strategy::Single,
+        "safety_only" => Strategy::SafetyOnly,
         other => {
             return Err(anyhow!(
-                "unknown strategy {other:?}: use nbv, random, full or single"
+                "unknown strategy {other:?}: use nbv, random, full, single or safety_only"
             ));
         }
     })
@@ -313,8 +320,47 @@ pub fn run(args: &RunArgs) -> anyhow::Result<()> {
 
 #[cfg(test)]
 mod tests {
-    use super::parse_types;
+    use super::{parse_strategy, parse_types};
+    use gazegrasp_core::controller::{Strategy, ViewBudget};
     use gazegrasp_core::grasp::GraspType;
+
+    #[test]
+    fn strategies_parse_and_a_budget_goes_with_random_only() {
+        assert_eq!(parse_strategy("nbv", None).unwrap(), Strategy::Nbv);
+        assert_eq!(
+            parse_strategy("safety_only", None).unwrap(),
+            Strategy::SafetyOnly
+        );
+        assert_eq!(parse_strategy("single", None).unwrap(), Strategy::Single);
+        assert_eq!(
+            parse_strategy("random", Some("3, 2")).unwrap(),
+            Strategy::Random {
+                budget: Some(ViewBudget {
+                    phase1: 3,
+                    phase2: 2
+                })
+            }
+        );
+        for (name, budget) in [
+            ("nbv", Some("3,2")),
+            ("safety_only", Some("3,2")),
+            ("random", Some("3")),
+            ("random", Some("3,x")),
+            ("greedy", None),
+        ] {
+            assert!(parse_strategy(name, budget).is_err(), "{name} {budget:?}");
+        }
+        // Every strategy's own name parses back to it.
+        for s in [
+            Strategy::Nbv,
+            Strategy::Random { budget: None },
+            Strategy::Full { views: 7 },
+            Strategy::Single,
+            Strategy::SafetyOnly,
+        ] {
+            assert_eq!(parse_strategy(s.name(), None).unwrap(), s);
+        }
+    }
 
     #[test]
     fn grasp_types_parse_in_the_order_given() {
