@@ -787,12 +787,18 @@ pub fn seeds_md(runs: &[SeedRun], strategies: &[EvalStrategy]) -> String {
         fmt_pts(se)
     );
     row(&mut s, "**all**", &all, gap);
+    s.push('\n');
+    if both {
+        s.push_str(
+            "The pooled gap is the mean of the per-seed gaps (every seed runs the same \
+             objects and trials); s.d. is their sample standard deviation and s.e. the \
+             standard error of the mean. Paired counts compare nbv and random on the same \
+             object, trial and seed. ",
+        );
+    }
     s.push_str(
-        "\nThe pooled gap is the mean of the per-seed gaps (every seed runs the same \
-         objects and trials); s.d. is their sample standard deviation and s.e. the \
-         standard error of the mean. Paired counts compare nbv and random on the same \
-         object, trial and seed. Paper (real robot): nbv 80.4 %, random 64.3 % (16.1 \
-         points), 4.92 grasp views.\n",
+        "Paper (real robot): nbv 80.4 %, random 64.3 % (16.1 points), 4.92 grasp \
+         views.\n",
     );
     let others = against_nbv(strategies);
     if !others.is_empty() {
@@ -1196,7 +1202,12 @@ mod tests {
                 .get("against_nbv")
                 .is_none()
         );
-        assert!(!seeds_md(&runs, &st2).contains("Paired against nbv"));
+        let md2 = seeds_md(&runs, &st2);
+        assert!(!md2.contains("Paired against nbv"), "{md2}");
+        // Nor a note on a gap it did not compute.
+        assert!(!md2.contains("pooled gap"), "{md2}");
+        assert!(md2.contains("\n\nPaper (real robot)"), "{md2}");
+        assert!(md.contains("pooled gap"), "{md}");
     }
 
     #[test]
