@@ -20,7 +20,8 @@ pub enum ViewRule {
     Gain,
     /// argmax u2 over the visible part of Λc (Eq 17).
     Safety,
-    /// Uniform over Ξ − V (the random baseline).
+    /// Uniform over Ξ − V (the random baseline; the phase-1 views of the
+    /// safety-only ablation).
     Random,
     /// The fixed spread of the full-reconstruction baseline.
     Fixed,
