@@ -293,6 +293,21 @@ fn chosen_views(trace: &[TraceEvent]) -> Vec<(ViewId, ViewRule)> {
         .collect()
 }
 
+/// The rule of the first view chosen after the trace's first rejection.
+fn rule_after_first_rejection(ev: &[Event]) -> ViewRule {
+    let idx = ev
+        .iter()
+        .position(|e| matches!(e, Event::Rejected { .. }))
+        .expect("a rejection");
+    ev[idx..]
+        .iter()
+        .find_map(|e| match e {
+            Event::ViewChosen { rule, .. } => Some(*rule),
+            _ => None,
+        })
+        .expect("a view after the rejection")
+}
+
 fn ctrl(fake: Fake, config: Config) -> Controller<Fake> {
     Controller::new(fake, config, 42).unwrap()
 }
@@ -478,17 +493,7 @@ fn every_trajectory_rejected_cycles_back_then_fails() {
         assert!(!c.state().trajectories.contains(&GraspId(*r)));
     }
     // After a reject, phase 1 restarts with Ω = ∅: the next view is by gain.
-    let idx = ev
-        .iter()
-        .position(|e| matches!(e, Event::Rejected { .. }))
-        .unwrap();
-    let next = ev[idx..]
-        .iter()
-        .find_map(|e| match e {
-            Event::ViewChosen { rule, .. } => Some(*rule),
-            _ => None,
-        })
-        .unwrap();
+    let next = rule_after_first_rejection(&ev);
     assert_eq!(next, ViewRule::Gain);
 }
 
@@ -798,17 +803,7 @@ fn safety_only_draws_phase_one_views_and_keeps_the_safety_phase() {
         !ev.iter()
             .any(|e| matches!(e, Event::Decision { execute: true, .. }))
     );
-    let idx = ev
-        .iter()
-        .position(|e| matches!(e, Event::Rejected { .. }))
-        .unwrap();
-    let next = ev[idx..]
-        .iter()
-        .find_map(|e| match e {
-            Event::ViewChosen { rule, .. } => Some(*rule),
-            _ => None,
-        })
-        .unwrap();
+    let next = rule_after_first_rejection(&ev);
     assert_eq!(next, ViewRule::Random);
 }
 
