@@ -20,8 +20,9 @@ pub enum Strategy {
         /// Optional per-phase view budget.
         budget: Option<ViewBudget>,
     },
-    /// Full reconstruction: a fixed spread of `views` views, then grasp; no
-    /// safety phase (Kopicki et al. used 7).
+    /// Full reconstruction: a fixed spread of `views` views, then one plan
+    /// on Γ of them all, executed when p(τ|Λ) < α; no safety phase and no
+    /// second plan (Kopicki et al. used 7 views).
     Full {
         /// Number of views before planning.
         views: u8,

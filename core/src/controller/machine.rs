@@ -513,7 +513,10 @@ impl<B: Backend> Controller<B> {
             _ => return self.unexpected(),
         }
         let phase1 = self.state.phase.is_phase1();
-        let integrated = if phase1 {
+        // The full-reconstruction baseline plans once, on the whole of Γ,
+        // when its views are taken (in `finish_phase1`), not after each.
+        let plans_now = phase1 && !matches!(self.config.strategy, Strategy::Full { .. });
+        let integrated = if plans_now {
             self.backend.integrate_and_plan(
                 view,
                 frame,
@@ -558,7 +561,9 @@ impl<B: Backend> Controller<B> {
             degraded: report.degraded,
         });
         if phase1 {
-            self.plan(planned);
+            if plans_now {
+                self.plan(planned);
+            }
             if self.phase1_should_stop() {
                 self.finish_phase1();
             }
@@ -964,6 +969,20 @@ impl<B: Backend> Controller<B> {
 
     /// τ* = argmin_{τ∈T} p(τ|Λ), then safety exploration or the decision.
     fn finish_phase1(&mut self) {
+        if matches!(self.config.strategy, Strategy::Full { .. })
+            && self.state.trajectories.is_empty()
+            && !self.state.visited.is_empty()
+        {
+            // The full-reconstruction baseline's one plan, on Γ of all its
+            // views (Kopicki et al. plan once on the merged cloud). A
+            // rejection leaves T empty and fails the trial (`reject`), so
+            // this runs once a trial.
+            let planned = self.backend.find_grasp(&mut self.rng_planner);
+            self.plan(planned);
+            if self.state.phase.is_terminal() {
+                return;
+            }
+        }
         if self.state.trajectories.is_empty() {
             let reason = if self.candidates().is_empty()
                 && self.state.visited.len() < self.config.max_views as usize

@@ -808,7 +808,7 @@ fn safety_only_draws_phase_one_views_and_keeps_the_safety_phase() {
 }
 
 #[test]
-fn full_and_single_strategies_skip_the_safety_phase() {
+fn full_and_single_strategies_skip_the_safety_phase_and_full_plans_once() {
     let mut c = ctrl(
         Fake::new(34),
         Config {
@@ -826,6 +826,54 @@ fn full_and_single_strategies_skip_the_safety_phase() {
     );
     assert_eq!(c.summary().views_phase2, 0);
     assert_eq!(c.phase(), Phase::Done);
+    // One plan, on Γ of all seven views, and that plan is the one executed.
+    let ev = events(&trace);
+    let found: Vec<usize> = (0..ev.len())
+        .filter(|&i| matches!(ev[i], Event::GraspFound { .. }))
+        .collect();
+    assert_eq!(found.len(), 1);
+    let integrated = ev[..found[0]]
+        .iter()
+        .filter(|e| matches!(e, Event::Integrated { .. }))
+        .count();
+    assert_eq!(integrated, 7);
+    assert!(!ev.iter().any(|e| matches!(e, Event::NoGrasp)));
+    assert_eq!(c.backend().grasps.len(), 1);
+    assert_eq!(c.backend().grasps[0].1, 7);
+    assert!(ev.iter().any(|e| matches!(
+        e,
+        Event::Decision {
+            grasp: GraspId(0),
+            execute: true,
+            ..
+        }
+    )));
+
+    // Its one plan unsafe (p = 0.5 ≥ α): rejected, and no second plan.
+    let mut c = ctrl(
+        Fake::new(34),
+        Config {
+            strategy: Strategy::Full { views: 7 },
+            alpha: 0.2,
+            ..Config::default()
+        },
+    );
+    let trace = drive(&mut c, &mut Faults::default());
+    let ev = events(&trace);
+    assert_eq!(c.phase(), Phase::Failed(FailReason::AllRejected));
+    assert_eq!(
+        ev.iter()
+            .filter(|e| matches!(e, Event::GraspFound { .. }))
+            .count(),
+        1
+    );
+    assert_eq!(
+        ev.iter()
+            .filter(|e| matches!(e, Event::Rejected { .. }))
+            .count(),
+        1
+    );
+    assert_eq!(chosen_views(&trace).len(), 7);
 
     let mut c = ctrl(
         Fake::new(34),
