@@ -20,14 +20,18 @@ pub enum Strategy {
         /// Optional per-phase view budget.
         budget: Option<ViewBudget>,
     },
-    /// Full reconstruction: a fixed spread of `views` views, then one plan
-    /// on Γ of them all, executed when p(τ|Λ) < α; no safety phase and no
-    /// second plan (Kopicki et al. used 7 views).
+    /// Full reconstruction, Kopicki et al.'s planner alone (the paper's
+    /// [12], 7 views): a fixed spread of `views` views, then one plan on Γ
+    /// of them all, executed whatever its p(τ|Λ) (reported; that planner
+    /// has no collision test). No safety phase. An evaluation baseline: it
+    /// does not keep the α guarantee.
     Full {
         /// Number of views before planning.
         views: u8,
     },
-    /// One view (head(Ξ)), then grasp; no safety phase.
+    /// One view (head(Ξ)), then one plan, executed whatever its p(τ|Λ), as
+    /// [`Strategy::Full`]: the planner alone on a single view. An
+    /// evaluation baseline: it does not keep the α guarantee.
     Single,
     /// An ablation of the contact phase: phase-1 views drawn uniformly from
     /// Ξ − V after head(Ξ), in place of Alg 2's argmax of u1 or Eq 14, under

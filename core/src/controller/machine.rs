@@ -974,9 +974,8 @@ impl<B: Backend> Controller<B> {
             && !self.state.visited.is_empty()
         {
             // The full-reconstruction baseline's one plan, on Γ of all its
-            // views (Kopicki et al. plan once on the merged cloud). A
-            // rejection leaves T empty and fails the trial (`reject`), so
-            // this runs once a trial.
+            // views (Kopicki et al. plan once on the merged cloud). It is
+            // executed whatever its p (`decide`), so this runs once a trial.
             let planned = self.backend.find_grasp(&mut self.rng_planner);
             self.plan(planned);
             if self.state.phase.is_terminal() {
@@ -1158,7 +1157,14 @@ impl<B: Backend> Controller<B> {
             Strategy::Random { budget: Some(b) }
                 if self.state.views_phase1 >= b.phase1 && self.state.views_phase2 >= b.phase2
         );
-        let execute = p < self.config.alpha || budget_spent;
+        // The planner-alone baselines (Kopicki et al.'s one and seven views)
+        // have no collision test of their own: their one plan is executed
+        // whatever its p_collision, which is reported.
+        let planner_alone = matches!(
+            self.config.strategy,
+            Strategy::Full { .. } | Strategy::Single
+        );
+        let execute = p < self.config.alpha || budget_spent || planner_alone;
         if execute {
             self.state.phase = Phase::Execute;
             self.emit(Event::Decision {

@@ -849,7 +849,8 @@ fn full_and_single_strategies_skip_the_safety_phase_and_full_plans_once() {
         }
     )));
 
-    // Its one plan unsafe (p = 0.5 ≥ α): rejected, and no second plan.
+    // Its one plan executed even at p = 0.5 ≥ α (the planner alone has no
+    // collision test), and no second plan.
     let mut c = ctrl(
         Fake::new(34),
         Config {
@@ -860,32 +861,44 @@ fn full_and_single_strategies_skip_the_safety_phase_and_full_plans_once() {
     );
     let trace = drive(&mut c, &mut Faults::default());
     let ev = events(&trace);
-    assert_eq!(c.phase(), Phase::Failed(FailReason::AllRejected));
+    assert_eq!(c.phase(), Phase::Done);
     assert_eq!(
         ev.iter()
             .filter(|e| matches!(e, Event::GraspFound { .. }))
             .count(),
         1
     );
-    assert_eq!(
-        ev.iter()
-            .filter(|e| matches!(e, Event::Rejected { .. }))
-            .count(),
-        1
-    );
+    assert!(ev.iter().any(|e| matches!(
+        e,
+        Event::Decision {
+            execute: true,
+            p_collision,
+            ..
+        } if *p_collision >= 0.2
+    )));
+    assert!(!ev.iter().any(|e| matches!(e, Event::Rejected { .. })));
     assert_eq!(chosen_views(&trace).len(), 7);
 
     let mut c = ctrl(
         Fake::new(34),
         Config {
             strategy: Strategy::Single,
-            alpha: 0.9,
+            alpha: 0.2,
             ..Config::default()
         },
     );
     let trace = drive(&mut c, &mut Faults::default());
     assert_eq!(chosen_views(&trace).len(), 1);
     assert_eq!(c.phase(), Phase::Done);
+    // Its one plan, on head(Ξ), executed at p = 0.5 ≥ α.
+    assert!(events(&trace).iter().any(|e| matches!(
+        e,
+        Event::Decision {
+            execute: true,
+            p_collision,
+            ..
+        } if *p_collision >= 0.2
+    )));
 }
 
 #[test]
