@@ -33,6 +33,11 @@
 //!
 //! Alg 5: execute τ* when p < α; otherwise T ← T − {τ*} and cycle back to
 //! phase 1 (with Ω = ∅, as Alg 1 starts).
+//!
+//! The evaluation baselines that do not keep the α guarantee: the budgeted
+//! random strategy executes τ* whatever p once both its budgets are spent
+//! (the paper's Sec. IV-A), and the planner-alone `Full` and `Single` plan
+//! once, on Γ of all their views, and execute that plan whatever p.
 
 use super::backend::{
     Backend, BackendError, GraspId, GraspReport, MAX_VIEWS, Utility, ViewId, ViewMask,

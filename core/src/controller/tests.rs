@@ -293,6 +293,20 @@ fn chosen_views(trace: &[TraceEvent]) -> Vec<(ViewId, ViewRule)> {
         .collect()
 }
 
+/// Some grasp was executed with p_collision at or above `alpha`.
+fn executed_at_or_above(ev: &[Event], alpha: f32) -> bool {
+    ev.iter().any(|e| {
+        matches!(
+            e,
+            Event::Decision {
+                execute: true,
+                p_collision,
+                ..
+            } if *p_collision >= alpha
+        )
+    })
+}
+
 /// The rule of the first view chosen after the trace's first rejection.
 fn rule_after_first_rejection(ev: &[Event]) -> ViewRule {
     let idx = ev
@@ -868,14 +882,7 @@ fn full_and_single_strategies_skip_the_safety_phase_and_full_plans_once() {
             .count(),
         1
     );
-    assert!(ev.iter().any(|e| matches!(
-        e,
-        Event::Decision {
-            execute: true,
-            p_collision,
-            ..
-        } if *p_collision >= 0.2
-    )));
+    assert!(executed_at_or_above(&ev, 0.2));
     assert!(!ev.iter().any(|e| matches!(e, Event::Rejected { .. })));
     assert_eq!(chosen_views(&trace).len(), 7);
 
@@ -891,14 +898,7 @@ fn full_and_single_strategies_skip_the_safety_phase_and_full_plans_once() {
     assert_eq!(chosen_views(&trace).len(), 1);
     assert_eq!(c.phase(), Phase::Done);
     // Its one plan, on head(Ξ), executed at p = 0.5 ≥ α.
-    assert!(events(&trace).iter().any(|e| matches!(
-        e,
-        Event::Decision {
-            execute: true,
-            p_collision,
-            ..
-        } if *p_collision >= 0.2
-    )));
+    assert!(executed_at_or_above(&events(&trace), 0.2));
 }
 
 #[test]
