@@ -520,7 +520,7 @@ impl<B: Backend> Controller<B> {
         let phase1 = self.state.phase.is_phase1();
         // The full-reconstruction baseline plans once, on the whole of Γ,
         // when its views are taken (in `finish_phase1`), not after each.
-        let plans_now = phase1 && !matches!(self.config.strategy, Strategy::Full { .. });
+        let plans_now = phase1 && !self.plans_once_at_the_end();
         let integrated = if plans_now {
             self.backend.integrate_and_plan(
                 view,
@@ -829,6 +829,12 @@ impl<B: Backend> Controller<B> {
         )
     }
 
+    /// The full-reconstruction baseline: phase-1 frames are integrated
+    /// without planning, and Γ of them all is planned on once.
+    fn plans_once_at_the_end(&self) -> bool {
+        matches!(self.config.strategy, Strategy::Full { .. })
+    }
+
     /// Alg 2 (or its baseline substitutes): picks the next phase-1 view.
     fn select_phase1(&mut self) {
         let cands = self.candidates();
@@ -974,7 +980,7 @@ impl<B: Backend> Controller<B> {
 
     /// τ* = argmin_{τ∈T} p(τ|Λ), then safety exploration or the decision.
     fn finish_phase1(&mut self) {
-        if matches!(self.config.strategy, Strategy::Full { .. })
+        if self.plans_once_at_the_end()
             && self.state.trajectories.is_empty()
             && !self.state.visited.is_empty()
         {
@@ -1165,10 +1171,7 @@ impl<B: Backend> Controller<B> {
         // The planner-alone baselines (Kopicki et al.'s one and seven views)
         // have no collision test of their own: their one plan is executed
         // whatever its p_collision, which is reported.
-        let planner_alone = matches!(
-            self.config.strategy,
-            Strategy::Full { .. } | Strategy::Single
-        );
+        let planner_alone = !self.has_safety_phase();
         let execute = p < self.config.alpha || budget_spent || planner_alone;
         if execute {
             self.state.phase = Phase::Execute;
