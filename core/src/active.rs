@@ -103,6 +103,13 @@ pub struct ActiveConfig {
     /// the controller goes on looking (firmware/EVALUATION.md, "The repair
     /// tier": executed, they lost nbv trials).
     pub execute_repaired: bool,
+    /// Voxel steps along a point's ray that Γ's merge folds a point into an
+    /// existing voxel seen from the same side before opening a new one
+    /// ([`ObjectCloud::set_fold`]; 0 folds nothing). 0 by default: folding
+    /// two steps thins Γ to about one voxel (bucket, 6 views: 49 704 points
+    /// against 68 022) but lost trials over five seeds (firmware/EVALUATION.md,
+    /// "A thinner Γ").
+    pub cloud_fold: u8,
 }
 
 /// Whether the controller takes a grasp type's top candidate `top` over the
@@ -145,6 +152,7 @@ impl ActiveConfig {
             sweep_step: 0.01,
             every_grasp_type: false,
             execute_repaired: false,
+            cloud_fold: 0,
         }
     }
 }
@@ -277,12 +285,13 @@ impl<'s, const K: usize, const C: usize> ActiveVision<'s, K, C> {
         }
         let octree = Octree::new(storage.nodes, OctreeConfig::new(cfg.resolution))
             .map_err(|_| ActiveError::Octree)?;
-        let cloud = ObjectCloud::new(
+        let mut cloud = ObjectCloud::new(
             storage.cloud,
             storage.cloud_table,
             ObjectCloud::DEFAULT_VOXEL,
         )
         .map_err(|_| ActiveError::Cloud)?;
+        cloud.set_fold(cfg.cloud_fold);
         let lo = octree.log_odds_model();
         let sensor = SensorModel {
             l_occ: lo.hit,

@@ -168,6 +168,7 @@ pub struct ObjectCloud<'a> {
     inv_voxel: f32,
     dropped: u64,
     bounds: Aabb,
+    fold: u8,
 }
 
 impl<'a> ObjectCloud<'a> {
@@ -199,7 +200,56 @@ impl<'a> ObjectCloud<'a> {
             inv_voxel: 1.0 / voxel,
             dropped: 0,
             bounds: Aabb::EMPTY,
+            fold: 0,
         })
+    }
+
+    /// Most voxel steps along a point's ray that ⊎ looks for a voxel to fold
+    /// it into before opening a new one (0, the default, folds nothing).
+    ///
+    /// Depth noise scatters one view's surface along the camera rays over
+    /// several voxels (σz ≈ 1.2 mm against 1.5 mm voxels), so plain ⊎ grows a
+    /// skin two to four voxels thick. With folding, a point whose own voxel
+    /// is empty is averaged into the nearest voxel at ±1, ±2, … ±`steps`
+    /// voxel lengths along its ray, if that voxel was seen from the same
+    /// side (the mean direction toward its cameras within 60° of this
+    /// point's). The opposite face of a thin wall is seen from the other
+    /// side and is never folded in.
+    pub fn set_fold(&mut self, steps: u8) {
+        self.fold = steps;
+    }
+
+    /// The fold reach set by [`ObjectCloud::set_fold`].
+    pub fn fold(&self) -> u8 {
+        self.fold
+    }
+
+    /// The voxel that a point at `p`, seen along unit `dir` toward its
+    /// camera, folds into (see [`ObjectCloud::set_fold`]).
+    fn fold_target(&self, p: &Vec3, dir: &Vec3) -> Option<u32> {
+        for k in 1..=self.fold {
+            for sign in [1.0f32, -1.0] {
+                let q = p + dir * (sign * k as f32 * self.voxel);
+                let Some(e) = self.voxel_key(&q).and_then(|key| self.find_key(key)) else {
+                    continue;
+                };
+                if self.points[e as usize].toward_camera.dot(dir)
+                    >= 0.5 * self.points[e as usize].toward_camera.norm()
+                {
+                    return Some(e);
+                }
+            }
+        }
+        None
+    }
+
+    fn merge_into(&mut self, e: u32, p: &Vec3, dir: &Vec3, view: ViewId) {
+        let cp = &mut self.points[e as usize];
+        cp.count = cp.count.saturating_add(1);
+        let w = 1.0 / cp.count as f32;
+        cp.p += (p - cp.p) * w;
+        cp.toward_camera += dir;
+        cp.views.0 |= ViewSet::of(view).0;
     }
 
     /// Number of points (occupied voxels).
@@ -385,6 +435,16 @@ impl<'a> ObjectCloud<'a> {
         for _ in 0..self.table.len() {
             let e = self.table[s];
             if e == EMPTY_SLOT {
+                if self.fold > 0
+                    && dl > 1e-9
+                    && let Some(f) = self.fold_target(p, &dir)
+                {
+                    self.merge_into(f, p, &dir, view);
+                    // A folded mean may leave its voxel; bbox(Γ) follows it.
+                    let q = self.points[f as usize].p;
+                    self.bounds.extend(&q);
+                    return Ok(Inserted::Merged(f));
+                }
                 if self.len >= self.points.len() {
                     self.dropped += 1;
                     return Err(CloudError::Full { dropped: 1 });
@@ -402,13 +462,8 @@ impl<'a> ObjectCloud<'a> {
                 self.bounds.extend(p);
                 return Ok(Inserted::New(idx));
             }
-            let cp = &mut self.points[e as usize];
-            if cp.key == key {
-                cp.count = cp.count.saturating_add(1);
-                let w = 1.0 / cp.count as f32;
-                cp.p += (p - cp.p) * w;
-                cp.toward_camera += dir;
-                cp.views.0 |= ViewSet::of(view).0;
+            if self.points[e as usize].key == key {
+                self.merge_into(e, p, &dir, view);
                 return Ok(Inserted::Merged(e));
             }
             s = (s + 1) & mask;
@@ -562,6 +617,101 @@ mod tests {
             Err(CloudError::BadPoint)
         );
         assert!(c.is_empty());
+    }
+
+    #[test]
+    fn fold_averages_a_point_into_the_voxel_along_its_ray_seen_from_its_side() {
+        let eye = Vec3::new(0.0051, 0.0052, 1.0);
+        let below = Vec3::new(0.0051, 0.0052, -1.0);
+        let first = Vec3::new(0.005, 0.005, 0.005);
+        // 1.2 voxels further from the camera, straight down its ray.
+        let deeper = Vec3::new(0.005, 0.005, -0.007);
+        let mut pts = vec![CloudPoint::EMPTY; 8];
+        let mut tab = vec![0u32; 16];
+        let mut c = ObjectCloud::new(&mut pts, &mut tab, 0.01).unwrap();
+        assert_eq!(c.fold(), 0);
+        c.insert(&first, &eye, ViewId(0)).unwrap();
+        // Without folding the deeper point opens its own voxel.
+        assert_eq!(c.insert(&deeper, &eye, ViewId(1)), Ok(Inserted::New(1)));
+        c.clear();
+        c.set_fold(1);
+        assert_eq!(c.fold(), 1);
+        c.insert(&first, &eye, ViewId(0)).unwrap();
+        assert_eq!(c.insert(&deeper, &eye, ViewId(1)), Ok(Inserted::Merged(0)));
+        assert_eq!(c.len(), 1);
+        let p = c.points()[0];
+        assert_eq!(p.count, 2);
+        assert!((p.p - (first + deeper) * 0.5).norm() < 1e-6);
+        assert!(p.views.contains(ViewId(1)));
+        // The folded mean left its voxel; bbox(Γ) covers it.
+        assert!(c.bounds().min.z <= p.p.z);
+        // A point seen from below (the other face of a thin wall) is not
+        // folded into a voxel seen from above.
+        assert!(matches!(
+            c.insert(&deeper, &below, ViewId(2)),
+            Ok(Inserted::New(_))
+        ));
+        assert_eq!(c.len(), 2);
+        // Nor is a point beyond the reach: 2.5 voxels up the ray.
+        let far = Vec3::new(0.005, 0.005, 0.03);
+        assert!(matches!(
+            c.insert(&far, &eye, ViewId(3)),
+            Ok(Inserted::New(_))
+        ));
+        c.clear();
+        c.set_fold(3);
+        c.insert(&first, &eye, ViewId(0)).unwrap();
+        assert_eq!(c.insert(&far, &eye, ViewId(3)), Ok(Inserted::Merged(0)));
+        // A full cloud still folds what it can and drops only the rest.
+        let mut pts = vec![CloudPoint::EMPTY; 1];
+        let mut tab = vec![0u32; 2];
+        let mut c = ObjectCloud::new(&mut pts, &mut tab, 0.01).unwrap();
+        c.set_fold(1);
+        c.insert(&first, &eye, ViewId(0)).unwrap();
+        assert!(c.is_full());
+        assert_eq!(c.insert(&deeper, &eye, ViewId(1)), Ok(Inserted::Merged(0)));
+        assert_eq!(
+            c.insert(&far, &eye, ViewId(1)),
+            Err(CloudError::Full { dropped: 1 })
+        );
+    }
+
+    #[test]
+    fn fold_thins_a_noisy_plane_without_moving_it() {
+        // A 6 cm square of the plane z = 0 seen from 0.5 m above through a
+        // pixel grid, depth noise σ = 1.2 mm along each ray (the Carmine's
+        // σz at that range), 1.5 mm voxels: plain ⊎ grows a skin three voxels
+        // thick, and folding two steps along the rays thins it to about one
+        // while the points stay on the plane.
+        let eye = Vec3::new(0.0, 0.0, 0.5);
+        let run = |fold: u8| {
+            let mut rng = crate::rng::Prng::new(7);
+            let mut pts = vec![CloudPoint::EMPTY; 8192];
+            let mut tab = vec![0u32; 16384];
+            let mut c = ObjectCloud::new(&mut pts, &mut tab, 0.0015).unwrap();
+            c.set_fold(fold);
+            for view in 0..4u16 {
+                for i in 0..60 {
+                    for j in 0..60 {
+                        let q = Vec3::new(-0.03 + 0.001 * i as f32, -0.03 + 0.001 * j as f32, 0.0);
+                        let ray = (q - eye).normalize();
+                        let p = q + ray * rng.gaussian(0.0, 0.0012);
+                        c.insert(&p, &eye, ViewId(view)).unwrap();
+                    }
+                }
+            }
+            let n = c.len();
+            let mean_abs_z = c.points().iter().map(|p| libm::fabsf(p.p.z)).sum::<f32>() / n as f32;
+            (n, mean_abs_z)
+        };
+        let (plain, plain_z) = run(0);
+        let (folded, folded_z) = run(2);
+        // About 3 600 voxels make one layer of the square.
+        // One layer of the square is 40 × 40 = 1 600 voxels.
+        assert!(plain > 4000, "plain ⊎ gave {plain} voxels");
+        assert!(folded < 2500, "folded gave {folded} voxels");
+        // Folded voxels average more points, so they sit nearer the plane.
+        assert!(folded_z < 0.8 * plain_z, "|z| {folded_z} against {plain_z}");
     }
 
     #[test]

@@ -1,7 +1,8 @@
 //! `gazegrasp cloud --scene NAME|FILE.toml --views K1,K2,… [--seed S]
-//! [--noise on|off] --out CLOUD.ply`: renders the views of Ξ in order with the
-//! simulated Carmine, integrates each into the object cloud Γ
-//! (`Γ ← Γ ⊎ segmented(γ)`, `core::perception::integrate_frame`), computes the
+//! [--noise on|off] [--fold N] --out CLOUD.ply`: renders the views of Ξ in
+//! order with the simulated Carmine, integrates each into the object cloud Γ
+//! (`Γ ← Γ ⊎ segmented(γ)`, `core::perception::integrate_frame`; `--fold`
+//! folds points along their rays, `ObjectCloud::set_fold`), computes the
 //! surface features, and writes Γ as a binary little-endian PLY with
 //! `x y z nx ny nz k1 k2 d1x d1y d1z views` per point (MeshLab and CloudCompare
 //! read the normals and show the rest as scalar fields).
@@ -48,6 +49,10 @@ pub struct CloudArgs {
     /// Camera noise model.
     #[arg(long, value_enum, default_value_t = Noise::On)]
     pub noise: Noise,
+    /// Voxel steps along a ray that the merge folds a point into an
+    /// existing voxel seen from the same side (`ObjectCloud::set_fold`).
+    #[arg(long, default_value_t = 0)]
+    pub fold: u8,
     /// Output PLY file.
     #[arg(long)]
     pub out: PathBuf,
@@ -106,6 +111,7 @@ pub fn run(a: &CloudArgs) -> Result<()> {
     let mut hash = vec![0u32; 2 * CLOUD_CAPACITY];
     let mut cloud = ObjectCloud::new(&mut cloud_buf, &mut hash, ObjectCloud::DEFAULT_VOXEL)
         .map_err(|e| anyhow!("{e}"))?;
+    cloud.set_fold(a.fold);
     for (i, &k) in a.views.iter().enumerate() {
         let pose = xi.get(k).map_err(|e| anyhow!("{e}"))?;
         let f = cam
@@ -192,6 +198,7 @@ mod tests {
             views: vec![0, 20],
             seed: 2,
             noise,
+            fold: 0,
             out: out.to_path_buf(),
         };
         run(&args).unwrap();
@@ -262,6 +269,7 @@ mod tests {
             views: vec![34],
             seed: 0,
             noise: Noise::On,
+            fold: 0,
             out,
         };
         assert!(
