@@ -74,7 +74,11 @@ pub fn learn_models(types: &[GraspType]) -> anyhow::Result<Vec<Model>> {
 pub struct Capacities {
     /// Octree nodes (8 bytes each).
     pub nodes: usize,
-    /// Γ points.
+    /// Γ points. 150 000 by default: camera noise makes Γ's shell two to
+    /// four voxels thick, and a trial's Γ reaches 70 000–86 000 points on
+    /// the large objects (bucket, dustpan, jug); the 60 000 of earlier
+    /// versions filled, and new surface was dropped (firmware/EVALUATION.md,
+    /// "Γ's store"). About 150 bytes a point across Γ's buffers.
     pub cloud: usize,
     /// Ranked grasp candidates per plan.
     pub candidates: usize,
@@ -95,7 +99,7 @@ impl Default for Capacities {
     fn default() -> Self {
         Capacities {
             nodes: 4 << 20,
-            cloud: 60_000,
+            cloud: 150_000,
             candidates: 120,
             stage1: 1200,
             query_per_link: 4096,
