@@ -233,9 +233,9 @@ impl<'a> ObjectCloud<'a> {
                 let Some(e) = self.voxel_key(&q).and_then(|key| self.find_key(key)) else {
                     continue;
                 };
-                if self.points[e as usize].toward_camera.dot(dir)
-                    >= 0.5 * self.points[e as usize].toward_camera.norm()
-                {
+                // Seen from within 60° of this point's camera direction.
+                let seen = self.points[e as usize].toward_camera;
+                if seen.dot(dir) >= 0.5 * seen.norm() {
                     return Some(e);
                 }
             }
