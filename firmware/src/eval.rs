@@ -330,6 +330,135 @@ pub fn trials_csv(records: &[TrialRecord], with_times: bool) -> String {
     s
 }
 
+/// Why a `trials.csv` could not be read back ([`read_trials_csv`]).
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct CsvError {
+    /// 1-based line of the file (1 is the header).
+    pub line: u64,
+    /// What is wrong there.
+    pub what: String,
+}
+
+impl core::fmt::Display for CsvError {
+    fn fmt(&self, f: &mut core::fmt::Formatter<'_>) -> core::fmt::Result {
+        write!(f, "line {}: {}", self.line, self.what)
+    }
+}
+
+impl std::error::Error for CsvError {}
+
+/// Reads a `trials.csv` written by [`trials_csv`] back into records, by
+/// column name (the order may differ; columns it does not know are
+/// ignored; `trial_ms` may be missing, and is then 0). Every column of
+/// [`CSV_COLUMNS`] must be there and every value must parse: an empty
+/// `p_collision` is NaN (no decision), empty budgets are none.
+pub fn read_trials_csv(text: &str) -> Result<Vec<TrialRecord>, CsvError> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .has_headers(true)
+        .from_reader(text.as_bytes());
+    let at = |e: &csv::Error| e.position().map_or(0, |p| p.line());
+    let headers = rdr
+        .headers()
+        .map_err(|e| CsvError {
+            line: 1,
+            what: e.to_string(),
+        })?
+        .clone();
+    let mut col = [0usize; CSV_COLUMNS.len()];
+    for (i, name) in CSV_COLUMNS.iter().enumerate() {
+        col[i] = headers
+            .iter()
+            .position(|h| h.trim() == *name)
+            .ok_or_else(|| CsvError {
+                line: 1,
+                what: format!("no column {name:?}"),
+            })?;
+    }
+    let ms_col = headers.iter().position(|h| h.trim() == "trial_ms");
+    let mut out = Vec::new();
+    for row in rdr.records() {
+        let row = row.map_err(|e| CsvError {
+            line: at(&e),
+            what: e.to_string(),
+        })?;
+        let line = row.position().map_or(0, |p| p.line());
+        let bad = |name: &str, v: &str| CsvError {
+            line,
+            what: format!("{name} {v:?} does not parse"),
+        };
+        // The raw field of a column of CSV_COLUMNS, and the trimmed one.
+        let raw = |name: &str| -> &str {
+            CSV_COLUMNS
+                .iter()
+                .position(|c| *c == name)
+                .and_then(|i| row.get(col[i]))
+                .unwrap_or("")
+        };
+        let get = |name: &str| raw(name).trim();
+        fn num<T: core::str::FromStr>(
+            v: &str,
+            e: impl FnOnce() -> CsvError,
+        ) -> Result<T, CsvError> {
+            v.parse().map_err(|_| e())
+        }
+        let strategy_name = get("strategy");
+        let strategy =
+            EvalStrategy::parse(strategy_name).ok_or_else(|| bad("strategy", strategy_name))?;
+        let budget = match (get("budget_phase1"), get("budget_phase2")) {
+            ("", "") => None,
+            (a, b) => Some((
+                num(a, || bad("budget_phase1", a))?,
+                num(b, || bad("budget_phase2", b))?,
+            )),
+        };
+        let p = get("p_collision");
+        let p_collision = if p.is_empty() {
+            f32::NAN
+        } else {
+            num(p, || bad("p_collision", p))?
+        };
+        let success = match get("success") {
+            "1" => true,
+            "0" => false,
+            v => return Err(bad("success", v)),
+        };
+        let trial_ms = match ms_col.and_then(|i| row.get(i)).map(str::trim) {
+            None | Some("") => 0.0,
+            Some(v) => num(v, || bad("trial_ms", v))?,
+        };
+        let u8_of = |name: &str| -> Result<u8, CsvError> {
+            let v = get(name);
+            num(v, || bad(name, v))
+        };
+        out.push(TrialRecord {
+            spec: TrialSpec {
+                object: get("object").to_string(),
+                trial: num(get("trial"), || bad("trial", get("trial")))?,
+                strategy,
+                seed: num(get("seed"), || bad("seed", get("seed")))?,
+                thresholds: Thresholds {
+                    alpha: num(get("alpha"), || bad("alpha", get("alpha")))?,
+                    beta: num(get("beta"), || bad("beta", get("beta")))?,
+                },
+                budget,
+            },
+            outcome: TrialOutcome {
+                success,
+                views_phase1: u8_of("views_phase1")?,
+                views_phase2: u8_of("views_phase2")?,
+                grasp_views: u8_of("grasp_views")?,
+                p_collision,
+                rejections: u8_of("rejections")?,
+                verdict: get("verdict").to_string(),
+                reason: raw("reason").to_string(),
+                sim_s: num(get("sim_s"), || bad("sim_s", get("sim_s")))?,
+                trial_ms,
+            },
+        });
+    }
+    Ok(out)
+}
+
 fn csv_field(s: &str) -> String {
     if s.contains([',', '"', '\n']) {
         format!("\"{}\"", s.replace('"', "\"\""))

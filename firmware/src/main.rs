@@ -42,6 +42,8 @@ enum Command {
     Cloud(cmd::cloud::CloudArgs),
     /// Evaluate strategies over objects × trials (Table I, Fig. 8); sweep α and β.
     Eval(cmd::eval::EvalArgs),
+    /// Pair two evaluations trial by trial: gained and lost trials, verdicts, the gap's change.
+    Compare(cmd::compare::CompareArgs),
     /// The hardware path: a trial on the Carmine and DLR/HIT II drivers
     /// (feature `hw`).
     #[cfg(feature = "hw")]
@@ -138,6 +140,7 @@ fn main() -> std::process::ExitCode {
             Command::Scenes(a) => cmd::scenes::run(&a),
             Command::Cloud(a) => cmd::cloud::run(&a),
             Command::Eval(a) => cmd::eval::run(&a),
+            Command::Compare(a) => cmd::compare::run(&a),
             #[cfg(feature = "hw")]
             Command::Hw { what } => cmd::hw::run(&what),
             Command::Bench { what } => match what {

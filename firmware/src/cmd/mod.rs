@@ -4,6 +4,7 @@ pub mod bench_grasp;
 pub mod bench_nbv;
 pub mod bench_perception;
 pub mod cloud;
+pub mod compare;
 pub mod console;
 pub mod demo;
 pub mod eval;

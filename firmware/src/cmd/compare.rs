@@ -1,0 +1,151 @@
+//! `gazegrasp compare`: two evaluations (`eval --out` directories, `eval
+//! --seeds` directories or `trials.csv` files) paired trial by trial — the
+//! gained and lost trials per strategy with the sign test, the verdicts, and
+//! nbv's gap over random group by group ([`gazegrasp_firmware::compare`]).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, bail};
+use clap::Args;
+use gazegrasp_firmware::compare::{Group, compare, comparison_md};
+use gazegrasp_firmware::eval::read_trials_csv;
+
+/// Arguments of `gazegrasp compare`.
+#[derive(Args, Debug, Clone)]
+pub struct CompareArgs {
+    /// The evaluation before the change: `trials.csv` files or directories
+    /// holding one (`eval --out DIR`) or holding sub-directories that do
+    /// (`eval --seeds … --out DIR`: its `seed-S/`). Several may be given.
+    #[arg(long, num_args = 1.., required = true)]
+    pub before: Vec<PathBuf>,
+    /// The evaluation after it, given the same way.
+    #[arg(long, num_args = 1.., required = true)]
+    pub after: Vec<PathBuf>,
+    /// Also list every paired trial whose verdict changed.
+    #[arg(long)]
+    pub list: bool,
+    /// Print the comparison as one JSON object instead of Markdown.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// The `trials.csv` files a path stands for, in order: the file itself; a
+/// directory's own `trials.csv`; else its sub-directories' (by name, seed
+/// numbers in numeric order).
+pub fn trials_files(path: &Path) -> Result<Vec<PathBuf>> {
+    if path.is_file() {
+        return Ok(vec![path.to_path_buf()]);
+    }
+    if !path.is_dir() {
+        bail!("{}: no such file or directory", path.display());
+    }
+    let own = path.join("trials.csv");
+    if own.is_file() {
+        return Ok(vec![own]);
+    }
+    let mut subs: Vec<PathBuf> = std::fs::read_dir(path)
+        .with_context(|| format!("reading {}", path.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.join("trials.csv").is_file())
+        .collect();
+    // seed-2 before seed-10.
+    subs.sort_by_key(|p| {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let digits: String = name.chars().skip_while(|c| !c.is_ascii_digit()).collect();
+        (digits.parse::<u64>().unwrap_or(u64::MAX), name)
+    });
+    if subs.is_empty() {
+        bail!(
+            "{}: no trials.csv in it or in its sub-directories",
+            path.display()
+        );
+    }
+    Ok(subs.into_iter().map(|p| p.join("trials.csv")).collect())
+}
+
+/// Reads every `trials.csv` that `paths` stand for, one group each.
+pub fn load_groups(paths: &[PathBuf]) -> Result<Vec<Group>> {
+    let mut out = Vec::new();
+    for p in paths {
+        for f in trials_files(p)? {
+            let text =
+                std::fs::read_to_string(&f).with_context(|| format!("reading {}", f.display()))?;
+            let records = read_trials_csv(&text).with_context(|| format!("{}", f.display()))?;
+            let label = f
+                .parent()
+                .and_then(|d| d.file_name())
+                .map(|n| n.to_string_lossy().into_owned())
+                .unwrap_or_else(|| f.display().to_string());
+            out.push(Group { label, records });
+        }
+    }
+    Ok(out)
+}
+
+/// Runs `gazegrasp compare`.
+pub fn run(a: &CompareArgs) -> Result<()> {
+    let before = load_groups(&a.before).context("the before side")?;
+    let after = load_groups(&a.after).context("the after side")?;
+    let c = compare(&before, &after)?;
+    if a.json {
+        outln!("{}", serde_json::to_string(&c)?);
+    } else {
+        outln!("{}", comparison_md(&c, a.list).trim_end());
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn scratch(name: &str) -> PathBuf {
+        let d =
+            std::env::temp_dir().join(format!("gazegrasp-compare-{name}-{}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&d);
+        std::fs::create_dir_all(&d).unwrap();
+        d
+    }
+
+    const CSV: &str = "object,trial,strategy,seed,alpha,beta,budget_phase1,budget_phase2,views_phase1,views_phase2,grasp_views,p_collision,rejections,success,verdict,reason,sim_s\n\
+        mug1,0,nbv,SEED,0.1,0.01,,,2,2,2,0.000000,0,1,success,lifts,10.00\n";
+
+    #[test]
+    fn seed_directories_are_read_in_numeric_order_and_bad_paths_refused() {
+        let d = scratch("order");
+        for s in [10, 2, 1] {
+            let sub = d.join(format!("seed-{s}"));
+            std::fs::create_dir_all(&sub).unwrap();
+            std::fs::write(sub.join("trials.csv"), CSV.replace("SEED", &s.to_string())).unwrap();
+        }
+        std::fs::create_dir_all(d.join("not-a-run")).unwrap();
+        let files = trials_files(&d).unwrap();
+        let names: Vec<String> = files
+            .iter()
+            .map(|f| {
+                f.parent()
+                    .unwrap()
+                    .file_name()
+                    .unwrap()
+                    .to_string_lossy()
+                    .into_owned()
+            })
+            .collect();
+        assert_eq!(names, ["seed-1", "seed-2", "seed-10"]);
+        let groups = load_groups(std::slice::from_ref(&d)).unwrap();
+        assert_eq!(groups.len(), 3);
+        assert_eq!(groups[2].records[0].spec.seed, 10);
+        // A directory of its own trials.csv is that file alone.
+        assert_eq!(trials_files(&d.join("seed-2")).unwrap().len(), 1);
+        assert!(trials_files(&d.join("not-a-run")).is_err());
+        assert!(trials_files(&d.join("missing")).is_err());
+        // A malformed file is named in the error.
+        std::fs::write(d.join("seed-2/trials.csv"), "object,trial\nmug1,0\n").unwrap();
+        let e = format!("{:#}", load_groups(std::slice::from_ref(&d)).unwrap_err());
+        assert!(e.contains("seed-2") && e.contains("line 1"), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+}
