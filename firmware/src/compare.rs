@@ -105,30 +105,11 @@ pub struct Spread {
 }
 
 impl Spread {
-    /// The spread of `xs` (NaN mean when empty).
+    /// The spread of `xs` (NaN mean when empty), as `eval --seeds` pools
+    /// its per-seed gaps.
     pub fn of(xs: &[f64]) -> Spread {
-        let k = xs.len() as f64;
-        if xs.is_empty() {
-            return Spread {
-                mean: f64::NAN,
-                sd: f64::NAN,
-                se: f64::NAN,
-            };
-        }
-        let mean = xs.iter().sum::<f64>() / k;
-        if xs.len() < 2 {
-            return Spread {
-                mean,
-                sd: f64::NAN,
-                se: f64::NAN,
-            };
-        }
-        let sd = (xs.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>() / (k - 1.0)).sqrt();
-        Spread {
-            mean,
-            sd,
-            se: sd / k.sqrt(),
-        }
+        let (mean, sd, se) = crate::eval::spread_of(xs);
+        Spread { mean, sd, se }
     }
 }
 

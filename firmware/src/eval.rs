@@ -810,9 +810,10 @@ fn gap_points(records: &[TrialRecord]) -> f64 {
     100.0 * (n - r)
 }
 
-/// The spread of the per-seed gaps: (mean, sample s.d., s.e. of the mean);
-/// the s.d. and s.e. are NaN for fewer than two seeds.
-fn gap_spread(gaps: &[f64]) -> (f64, f64, f64) {
+/// The spread of the per-seed gaps (or of any values): (mean, sample s.d.,
+/// s.e. of the mean); the mean is NaN without values, the s.d. and s.e. for
+/// fewer than two.
+pub fn spread_of(gaps: &[f64]) -> (f64, f64, f64) {
     let k = gaps.len() as f64;
     let m = mean(gaps.iter().copied());
     if gaps.len() < 2 {
@@ -825,10 +826,10 @@ fn gap_spread(gaps: &[f64]) -> (f64, f64, f64) {
 
 /// nbv's gap over random pooled over the seeds: the mean of the per-seed
 /// gaps in points, their sample s.d. and the s.e. of the mean
-/// ([`gap_spread`]).
+/// ([`spread_of`]).
 pub fn pooled_gap(runs: &[SeedRun]) -> (f64, f64, f64) {
     let gaps: Vec<f64> = runs.iter().map(|r| gap_points(&r.records)).collect();
-    gap_spread(&gaps)
+    spread_of(&gaps)
 }
 
 fn successes(records: &[TrialRecord], st: EvalStrategy) -> (usize, usize) {
@@ -1341,11 +1342,11 @@ mod tests {
 
     #[test]
     fn gap_spread_of_known_values() {
-        let (m, sd, se) = gap_spread(&[10.0, 20.0]);
+        let (m, sd, se) = spread_of(&[10.0, 20.0]);
         assert_eq!(m, 15.0);
         assert!((sd - 50f64.sqrt()).abs() < 1e-12);
         assert!((se - 5.0).abs() < 1e-12);
-        let (m, sd, se) = gap_spread(&[7.0]);
+        let (m, sd, se) = spread_of(&[7.0]);
         assert_eq!(m, 7.0);
         assert!(sd.is_nan() && se.is_nan());
     }
