@@ -342,11 +342,10 @@ pub fn compare(before: &[Group], after: &[Group]) -> Result<Comparison, CompareE
             after: ra.outcome.verdict.clone(),
         })
         .collect();
-    let total = |m: &HashMap<Key, (usize, &TrialRecord)>| m.len();
     Ok(Comparison {
         paired,
-        only_before: total(&b) - paired,
-        only_after: total(&a) - paired,
+        only_before: b.len() - paired,
+        only_after: a.len() - paired,
         strategies,
         gap,
         flips,
