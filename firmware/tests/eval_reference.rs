@@ -15,8 +15,9 @@
 //! `firmware/eval-reference/README.md` says, and say in the commit why.
 
 use std::collections::BTreeMap;
+use std::ffi::OsStr;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, Output};
 
 use gazegrasp_firmware::eval::{EvalStrategy, read_trials_csv, trial_seed};
 
@@ -26,6 +27,16 @@ const TRIALS: u32 = 4;
 
 fn reference() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("eval-reference")
+}
+
+/// Runs the binary with `args`; it must exit 0 (its stderr otherwise).
+fn gazegrasp(args: &[&OsStr]) -> Output {
+    let o = Command::new(env!("CARGO_BIN_EXE_gazegrasp"))
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    o
 }
 
 #[test]
@@ -84,39 +95,28 @@ fn a_reference_trial_run_again_is_the_same_row() {
     let _ = std::fs::remove_dir_all(&out);
     // glass2 trial 0 of seed 1: the shortest pair of the reference (two views
     // and one safety view each).
-    let run = Command::new(env!("CARGO_BIN_EXE_gazegrasp"))
-        .args([
-            "eval",
-            "--objects",
-            "glass2",
-            "--trials",
-            "1",
-            "--seed",
-            "1",
-            "--jobs",
-            "1",
-            "--out",
-        ])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let cmp = Command::new(env!("CARGO_BIN_EXE_gazegrasp"))
-        .args(["compare", "--json", "--before"])
-        .arg(reference().join("seed-1"))
-        .arg("--after")
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        cmp.status.success(),
-        "{}",
-        String::from_utf8_lossy(&cmp.stderr)
-    );
+    gazegrasp(&[
+        "eval".as_ref(),
+        "--objects".as_ref(),
+        "glass2".as_ref(),
+        "--trials".as_ref(),
+        "1".as_ref(),
+        "--seed".as_ref(),
+        "1".as_ref(),
+        "--jobs".as_ref(),
+        "1".as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
+    let seed1 = reference().join("seed-1");
+    let cmp = gazegrasp(&[
+        "compare".as_ref(),
+        "--json".as_ref(),
+        "--before".as_ref(),
+        seed1.as_os_str(),
+        "--after".as_ref(),
+        out.as_os_str(),
+    ]);
     let c: serde_json::Value = serde_json::from_slice(&cmp.stdout).unwrap();
     assert_eq!(c["paired"], 2, "{c}");
     assert_eq!(c["only_after"], 0, "{c}");
