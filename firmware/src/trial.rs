@@ -331,7 +331,7 @@ impl TrialSetup {
     /// `touch_fingers=on|off`, `stage1_steps=N`,
     /// `stage2_steps=N` (0 … 10 000), `stage2_fill=N` (0 … 10⁶),
     /// `hold_mass=KG` (0 … 100), `hold_touch=M`, `hold_top=N` (0 … 10⁶),
-    /// `hold_expert=W` (0 … 1000), `repair=on|off`, `repair_reserve=N`
+    /// `hold_expert=W` and `level_approach=W` (0 … 1000), `repair=on|off`, `repair_reserve=N`
     /// (0 … 10⁶), `execute_repaired=on|off`
     /// ([`ActiveConfig::execute_repaired`]), `query_samples=N` (1 …
     /// [`MAX_QUERY_SAMPLES`]; the workspace grows to hold them) and
@@ -403,6 +403,7 @@ impl TrialSetup {
                 "hold_touch" => planner.hold_touch = metres()?,
                 "hold_top" => planner.hold_top = count(1_000_000)?,
                 "hold_expert" => planner.hold_expert = within("a weight", 1000.0)?,
+                "level_approach" => planner.level_approach = within("a weight", 1000.0)?,
                 "query_samples" => {
                     let n = count(MAX_QUERY_SAMPLES)?;
                     if n == 0 {
@@ -414,7 +415,7 @@ impl TrialSetup {
                 "every_type" => every_type = on_off()?,
                 "hold_verdict" => hold_verdict = on_off()?,
                 other => anyhow::bail!(
-                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, repair, repair_reserve, execute_repaired, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, hold_expert, query_samples, every_type, hold_verdict)"
+                    "unknown planner option {other:?} (com_sigma, back_reach, seat_hand, settle_fingers, touch_fingers, repair, repair_reserve, execute_repaired, stage1_steps, stage2_steps, stage2_fill, hold_mass, hold_touch, hold_top, hold_expert, level_approach, query_samples, every_type, hold_verdict)"
                 ),
             }
         }
@@ -1267,9 +1268,10 @@ mod tests {
         assert_eq!(s.planner.query_samples, 8192);
         assert_eq!(s.capacities.query_per_link, 8192);
         s.apply_planner_options(
-            "stage2_fill=900,hold_mass=0.3,hold_touch=0.005,hold_top=2,hold_expert=4",
+            "stage2_fill=900,hold_mass=0.3,hold_touch=0.005,hold_top=2,hold_expert=4,level_approach=10",
         )
         .unwrap();
+        assert_eq!(s.planner.level_approach, 10.0);
         assert_eq!(s.planner.stage2_fill, 900);
         assert_eq!(s.planner.hold_mass, 0.3);
         assert_eq!(s.planner.hold_touch, 0.005);

@@ -13,7 +13,9 @@
 //!    candidates, then the full pass on the best tenth.
 //! 4. Ranking by the final E, minus a penalty for cloud points the hand sweeps
 //!    on its approach along τ and one for the grasp's distance from Γ's
-//!    centroid across gravity (`com_sigma`; ours, not Kopicki's). Candidates
+//!    centroid across gravity (`com_sigma`; ours, not Kopicki's), and, with
+//!    `level_approach` (ours, off by default), a term for how steeply the
+//!    approach comes down from above. Candidates
 //!    that penetrate the cloud, dip under the table, or touch the cloud with
 //!    fewer than half their involved links are dropped: an empty result (no
 //!    grasp) is a normal outcome.
@@ -209,6 +211,14 @@ pub struct PlannerConfig {
     /// pinch, so grasps far from the centre of mass slip (firmware/
     /// EVALUATION.md: 0.012, 0.02 and 0.03 each lifted nbv from 22 to 23–24 of 56).
     pub com_sigma: f32,
+    /// Rank grasps approached level before those approached from above:
+    /// the final score gains `level_approach × (a · up)`, a the unit
+    /// direction the hand moves in on its approach and up the world's +z
+    /// (against gravity, as the judge's); 0 turns it off. Off by default.
+    /// Over 187 plans on partial clouds, a lifting candidate outranked a
+    /// slipping one on a · up in 63 % of pairs, on the score in 59 %
+    /// (firmware/EVALUATION.md, "A ranking study").
+    pub level_approach: f32,
     /// Judge touching per finger: a candidate is valid when every involved
     /// finger touches Γ with one of its involved links, rather than when half
     /// the involved links do (the default). Suits seated grasps, whose
@@ -270,6 +280,7 @@ impl Default for PlannerConfig {
             settle_fingers: false,
             seat_hand: false,
             com_sigma: 0.02,
+            level_approach: 0.0,
             touch_fingers: false,
             repair: true,
             repair_reserve: 3000,
@@ -1013,7 +1024,8 @@ impl Planner {
                 - self.cfg.collision_weight * open_hits as f32
                 - self.cfg.approach_weight * approach_hits as f32
                 - self.cfg.table_weight * approach_table as f32
-                - self.com_penalty(model, pose, centroid),
+                - self.com_penalty(model, pose, centroid)
+                + self.level_bonus(model, pose),
             contact: e.contact,
             config_ll: e.config,
             penetrations: e.penetrations.saturating_add(open_hits),
@@ -1390,6 +1402,21 @@ impl Planner {
             out.q[fi] = at(lo).q[fi];
         }
         out.clamped()
+    }
+
+    /// The ranking term of `cfg.level_approach` for a grasp at `pose`:
+    /// `level_approach × (a · up)`, a the approach direction in the world.
+    fn level_bonus<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        pose: &Pose,
+    ) -> f32 {
+        let w = self.cfg.level_approach;
+        if !(w > 0.0) || !w.is_finite() {
+            return 0.0;
+        }
+        let b = w * (pose.rotation * model.approach).z;
+        if b.is_finite() { b } else { 0.0 }
     }
 
     /// The ranking penalty of `cfg.com_sigma` for a grasp at `pose`.

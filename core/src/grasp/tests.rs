@@ -804,6 +804,44 @@ fn the_centre_of_mass_option_only_reranks_by_the_distance_across_gravity() {
 }
 
 #[test]
+fn the_level_approach_option_only_reranks_by_the_approach_direction() {
+    let (m, _, _) = learn(PINCH);
+    let cloud = bar_cloud();
+    let run = |level_approach: f32| {
+        plan_on_bar(
+            &m,
+            &cloud,
+            PlannerConfig {
+                level_approach,
+                ..bar_config()
+            },
+            |_, _, out, _| out,
+        )
+    };
+    let plain = run(0.0);
+    let w = 10.0;
+    let level = run(w);
+    assert!(plain.len() >= 3 && plain.len() < 60, "{}", plain.len());
+    assert_eq!(plain.len(), level.len());
+    let up = |c: &Candidate| (c.world_from_hand.rotation * m.approach).z;
+    for c in &level {
+        let p = plain.iter().find(|p| p.origin == c.origin).unwrap();
+        assert_eq!(p.world_from_hand, c.world_from_hand);
+        let want = p.score + w * up(p);
+        assert!(
+            (c.score - want).abs() <= 1e-3 * want.abs().max(1.0),
+            "{} vs {want}",
+            c.score
+        );
+    }
+    assert!(level.windows(2).all(|w| w[0].score >= w[1].score));
+    // The best grasp approaches no more steeply from above than the plain
+    // best, and the ranking moved something.
+    assert!(up(&level[0]) >= up(&plain[0]));
+    assert!(level.iter().zip(&plain).any(|(a, b)| a.origin != b.origin));
+}
+
+#[test]
 fn touching_per_finger_needs_every_involved_finger_on_the_cloud() {
     let (m, cloud, demo) = learn(PINCH);
     let d = Demonstration::parse(PINCH).unwrap();

@@ -43,7 +43,7 @@ pub struct RunArgs {
     /// Planner options, comma-separated key=value: com_sigma=M,
     /// back_reach=M, seat_hand=on|off, settle_fingers=on|off,
     /// touch_fingers=on|off, stage1_steps=N, stage2_steps=N, stage2_fill=N,
-    /// hold_mass=KG, hold_touch=M, hold_top=N, hold_expert=W, query_samples=N, every_type=on|off.
+    /// hold_mass=KG, hold_touch=M, hold_top=N, hold_expert=W, level_approach=W, query_samples=N, every_type=on|off.
     #[arg(long)]
     pub planner: Option<String>,
     /// Threads for the grasp planner (default: every core). The trial is the
