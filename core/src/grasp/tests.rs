@@ -759,86 +759,85 @@ fn plan_on_bar<R>(
     then(&planner, &ws, out, s)
 }
 
-#[test]
-fn the_centre_of_mass_option_only_reranks_by_the_distance_across_gravity() {
-    let (m, _, _) = learn(PINCH);
+/// Plans on the bar with `plain` and with `changed` (the same but for one
+/// ranking option), and checks that the option only re-ranks: the same
+/// candidates, each scored `term` higher, in order of the new score.
+/// Returns the two rankings, best first.
+fn assert_only_rescored(
+    m: &GraspModel,
+    plain: PlannerConfig,
+    changed: PlannerConfig,
+    term: impl Fn(&Candidate) -> f32,
+) -> (Vec<Candidate>, Vec<Candidate>) {
     let cloud = bar_cloud();
-    let run = |com_sigma: f32| {
-        plan_on_bar(
-            &m,
-            &cloud,
-            PlannerConfig {
-                com_sigma,
-                ..bar_config()
-            },
-            |_, _, out, _| out,
-        )
-    };
-    let plain = run(0.0);
-    let sigma = 0.02;
-    let near = run(sigma);
+    let a = plan_on_bar(m, &cloud, plain, |_, _, out, _| out);
+    let b = plan_on_bar(m, &cloud, changed, |_, _, out, _| out);
     // Fewer valid candidates than the output holds: both hold them all.
-    assert!(plain.len() >= 3 && plain.len() < 60, "{}", plain.len());
-    assert_eq!(plain.len(), near.len());
-    let n = cloud.len() as f32;
-    let centroid = cloud.iter().fold(Vec3::zeros(), |a, p| a + p.p) / n;
-    let penalty = |c: &Candidate| {
-        let g = (c.world_from_hand * nalgebra::Point3::from(m.grasp_center)).coords - centroid;
-        (g.x * g.x + g.y * g.y) / (2.0 * sigma * sigma)
-    };
-    for c in &near {
-        let p = plain.iter().find(|p| p.origin == c.origin).unwrap();
+    assert!(a.len() >= 3 && a.len() < 60, "{}", a.len());
+    assert_eq!(a.len(), b.len());
+    for c in &b {
+        let p = a.iter().find(|p| p.origin == c.origin).unwrap();
         assert_eq!(p.world_from_hand, c.world_from_hand);
-        let want = p.score - penalty(p);
+        let want = p.score + term(p);
         assert!(
             (c.score - want).abs() <= 1e-3 * want.abs().max(1.0),
             "{} vs {want}",
             c.score
         );
     }
-    assert!(near.windows(2).all(|w| w[0].score >= w[1].score));
-    // The best grasp is no further from the centroid than the plain best,
-    // and the ranking moved something.
+    assert!(b.windows(2).all(|w| w[0].score >= w[1].score));
+    // The ranking moved something.
+    assert!(b.iter().zip(&a).any(|(x, y)| x.origin != y.origin));
+    (a, b)
+}
+
+#[test]
+fn the_centre_of_mass_option_only_reranks_by_the_distance_across_gravity() {
+    let (m, _, _) = learn(PINCH);
+    let cloud = bar_cloud();
+    let n = cloud.len() as f32;
+    let centroid = cloud.iter().fold(Vec3::zeros(), |a, p| a + p.p) / n;
+    let sigma = 0.02;
+    let penalty = |c: &Candidate| {
+        let g = (c.world_from_hand * nalgebra::Point3::from(m.grasp_center)).coords - centroid;
+        (g.x * g.x + g.y * g.y) / (2.0 * sigma * sigma)
+    };
+    let (plain, near) = assert_only_rescored(
+        &m,
+        PlannerConfig {
+            com_sigma: 0.0,
+            ..bar_config()
+        },
+        PlannerConfig {
+            com_sigma: sigma,
+            ..bar_config()
+        },
+        |c| -penalty(c),
+    );
+    // The best grasp is no further from the centroid than the plain best.
     assert!(penalty(&near[0]) <= penalty(&plain[0]));
-    assert!(near.iter().zip(&plain).any(|(a, b)| a.origin != b.origin));
 }
 
 #[test]
 fn the_level_approach_option_only_reranks_by_the_approach_direction() {
     let (m, _, _) = learn(PINCH);
-    let cloud = bar_cloud();
-    let run = |level_approach: f32| {
-        plan_on_bar(
-            &m,
-            &cloud,
-            PlannerConfig {
-                level_approach,
-                ..bar_config()
-            },
-            |_, _, out, _| out,
-        )
-    };
-    let plain = run(0.0);
     let w = 10.0;
-    let level = run(w);
-    assert!(plain.len() >= 3 && plain.len() < 60, "{}", plain.len());
-    assert_eq!(plain.len(), level.len());
     let up = |c: &Candidate| (c.world_from_hand.rotation * m.approach).z;
-    for c in &level {
-        let p = plain.iter().find(|p| p.origin == c.origin).unwrap();
-        assert_eq!(p.world_from_hand, c.world_from_hand);
-        let want = p.score + w * up(p);
-        assert!(
-            (c.score - want).abs() <= 1e-3 * want.abs().max(1.0),
-            "{} vs {want}",
-            c.score
-        );
-    }
-    assert!(level.windows(2).all(|w| w[0].score >= w[1].score));
+    let (plain, level) = assert_only_rescored(
+        &m,
+        PlannerConfig {
+            level_approach: 0.0,
+            ..bar_config()
+        },
+        PlannerConfig {
+            level_approach: w,
+            ..bar_config()
+        },
+        |c| w * up(c),
+    );
     // The best grasp approaches no more steeply from above than the plain
-    // best, and the ranking moved something.
+    // best.
     assert!(up(&level[0]) >= up(&plain[0]));
-    assert!(level.iter().zip(&plain).any(|(a, b)| a.origin != b.origin));
 }
 
 #[test]
