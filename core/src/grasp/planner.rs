@@ -217,9 +217,9 @@ pub struct PlannerConfig {
     /// (against gravity, as the judge's); 0 turns it off. Off by default.
     /// Over 187 plans on partial clouds, a lifting candidate outranked a
     /// slipping one on a · up in 63 % of pairs, on the score in 59 %
-    /// (firmware/EVALUATION.md, "A ranking study"); at 10, over thirteen
-    /// evaluation seeds, nbv lifted 365 of 728 trials against 361 and
-    /// took 4.92 grasp views against 4.75, so it stays off.
+    /// (firmware/EVALUATION.md, "A ranking study"); at 10, over twenty
+    /// evaluation seeds, nbv lifted 571 of 1 120 trials against 559 and
+    /// took 4.90 grasp views against 4.73, so it stays off.
     pub level_approach: f32,
     /// Judge touching per finger: a candidate is valid when every involved
     /// finger touches Γ with one of its involved links, rather than when half
