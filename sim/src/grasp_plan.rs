@@ -5,6 +5,7 @@
 use crate::capture::{CaptureError, capture_view};
 use crate::judge::{Judge, JudgeWorld, Judgement};
 use crate::scene::Scene;
+use gazegrasp_core::grasp::hold::HoldTarget;
 use gazegrasp_core::grasp::{
     Candidate, ContactConfig, Demonstration, Fork, GraspModel, GraspPlan, GraspType, LearnConfig,
     OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace, QueryKernel,
@@ -257,6 +258,24 @@ pub struct RankedVerdicts {
     /// One verdict name per ranked candidate (`success`, `slip`, `collision`,
     /// `no_contact`), in ranking order.
     pub verdicts: Vec<&'static str>,
+    /// What else is known of each candidate, in the same order.
+    pub details: Vec<JudgedCandidate>,
+}
+
+/// One ranked candidate as the judge saw it, beside what the planner's hold
+/// test predicted for it on Γ.
+#[derive(Clone, Debug, PartialEq)]
+pub struct JudgedCandidate {
+    /// Links touching the object after the judge's closure (0 when the
+    /// approach collided).
+    pub links: usize,
+    /// The judge's one-line reason (for a slip it names the lift case that
+    /// failed).
+    pub reason: String,
+    /// The largest mass of the hold test's ladder its contacts on Γ could
+    /// hold, kg ([`Planner::hold_capacity`]; weight through Γ's centroid,
+    /// against the table's normal), 0 when not even the first rung.
+    pub hold_capacity: f32,
 }
 
 impl RankedVerdicts {
@@ -283,25 +302,51 @@ impl RankedVerdicts {
 /// Judges every candidate of a ranking (as [`plan`] returns it for `cloud`)
 /// on the scene's true geometry, as if each were the one executed: how many
 /// of the candidates would lift, and how far down the ranking the first is —
-/// the headroom a better ranking has over the planner's choice.
+/// the headroom a better ranking has over the planner's choice. Each
+/// candidate's hold capacity on Γ is given beside its verdict, to tell how
+/// well the planner's own test predicts the judge's.
 pub fn judge_ranked(
     planner: &Planner,
     scene: &Scene,
     cloud: &[SurfacePoint],
     ranked: &[(GraspType, Candidate)],
 ) -> Result<RankedVerdicts, String> {
+    let up = planner.cfg.table.map_or(Vec3::z(), |t| t.normal);
+    let target = HoldTarget::of_cloud(cloud, up, 1.0).ok_or("the cloud is empty")?;
+    // The hold test needs Γ indexed as the planner indexed it: one
+    // workspace per grasp type, prepared once for all its candidates.
+    let mut capacity = vec![0.0f32; ranked.len()];
+    let mut types: Vec<GraspType> = ranked.iter().map(|(t, _)| *t).collect();
+    types.sort();
+    types.dedup();
     let mut models: Vec<(GraspType, GraspModel)> = Vec::new();
-    let mut out = RankedVerdicts::default();
-    for (t, c) in ranked {
-        if !models.iter().any(|(mt, _)| mt == t) {
-            models.push((*t, builtin_model(*t)?));
+    for t in types {
+        let m = builtin_model(t)?;
+        let mut b = PlannerBuffers::new(cloud.len(), planner.cfg.query_samples, 1);
+        let mut ws = b.workspace();
+        planner
+            .prepare(&m, cloud, &mut ws, 0)
+            .map_err(|e| e.to_string())?;
+        for (i, (ct, c)) in ranked.iter().enumerate() {
+            if *ct == t {
+                capacity[i] = planner.hold_capacity(&m, &ws, cloud, c, &target);
+            }
         }
+        models.push((t, m));
+    }
+    let mut out = RankedVerdicts::default();
+    for ((t, c), hold_capacity) in ranked.iter().zip(capacity) {
         let m = &models.iter().find(|(mt, _)| mt == t).ok_or("model")?.1;
         let p: GraspPlan = planner
             .describe(m, cloud, c, &ContactConfig::default())
             .map_err(|e| e.to_string())?;
         let j = judge_plan(scene, &p).ok_or("the scene has no object to judge")?;
         out.verdicts.push(j.verdict.name());
+        out.details.push(JudgedCandidate {
+            links: Judge::contact_links(&j.contacts).len(),
+            reason: j.reason,
+            hold_capacity,
+        });
     }
     Ok(out)
 }

@@ -1,6 +1,7 @@
 //! Judging a whole ranking: one verdict per candidate, the first the chosen
 //! grasp's, each candidate judged on its own.
 use gazegrasp_core::grasp::GraspType;
+use gazegrasp_core::grasp::hold::HOLD_LADDER;
 use gazegrasp_sim::grasp_plan::{judge_plan, judge_ranked, object_cloud, plan, scene_planner};
 use gazegrasp_sim::objects::BUILTIN_OBJECTS;
 use gazegrasp_sim::scene::object_scene;
@@ -45,6 +46,46 @@ fn every_ranked_candidate_gets_its_own_verdict() {
     assert_eq!(r.success_in_top(first), 0);
     assert_eq!(r.success_in_top(first + 1), 1);
     assert_eq!(r.success_in_top(usize::MAX), r.count("success"));
+    // Beside each verdict, what the judge's closure touched and what the
+    // planner's hold test made of the candidate on Γ.
+    assert_eq!(r.details.len(), r.verdicts.len());
+    for (v, d) in r.verdicts.iter().zip(&r.details) {
+        match *v {
+            "collision" => assert_eq!(d.links, 0, "{d:?}"),
+            "success" => assert!(d.links >= 2 && d.reason.starts_with("lifts"), "{d:?}"),
+            "slip" => assert!(d.links >= 2 && d.reason.starts_with("slips"), "{d:?}"),
+            _ => assert!(d.links < 2, "{d:?}"),
+        }
+        assert!(
+            d.hold_capacity == 0.0 || HOLD_LADDER.contains(&d.hold_capacity),
+            "{d:?}"
+        );
+    }
+    // Measured 2026-12-25: the best candidate's contacts on Γ hold 0.2 kg
+    // (so it ranks as not holding 0.3 kg), most others' nothing.
+    assert!(r.details.iter().any(|d| d.hold_capacity > 0.0));
+    // The capacity is the planner's own test: on the candidates it judged
+    // while planning (the best `hold_top`), it holds the test's mass exactly
+    // when the planner said it would.
+    let mass = planner.cfg.hold_mass;
+    assert!(mass > 0.0 && planner.cfg.hold_top >= 2);
+    let judged: Vec<_> = run
+        .ranked
+        .iter()
+        .zip(&r.details)
+        .filter(|((_, c), _)| !c.repaired)
+        .take(planner.cfg.hold_top)
+        .collect();
+    assert!(!judged.is_empty());
+    for ((_, c), d) in judged {
+        assert_eq!(
+            planner.hold_verdict(c),
+            Some(d.hold_capacity >= mass),
+            "score {} capacity {}",
+            c.score,
+            d.hold_capacity
+        );
+    }
     // Each candidate is judged on its own: the reversed ranking gets the
     // reversed verdicts.
     let mut rev = run.ranked.clone();

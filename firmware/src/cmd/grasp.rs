@@ -37,6 +37,12 @@ pub struct GraspArgs {
     /// one: how many would lift, and the rank of the first that does.
     #[arg(long)]
     pub judge_all: bool,
+    /// With the judge on every candidate (implies `--judge-all`), write one
+    /// CSV row per ranked candidate: rank, type, score, repair tier, the hold
+    /// test's capacity on Γ (kg), the judge's verdict, the links touching
+    /// after its closure and its reason.
+    #[arg(long, value_name = "FILE.csv")]
+    pub ranked_csv: Option<std::path::PathBuf>,
     /// Write the chosen grasp (pose, configuration, contacts, τ, F_τ) as JSON.
     #[arg(long, value_name = "GRASP.json")]
     pub out: Option<std::path::PathBuf>,
@@ -58,6 +64,33 @@ fn parse_views(s: &str) -> anyhow::Result<Vec<usize>> {
                 .with_context(|| format!("bad view index {x:?}"))
         })
         .collect()
+}
+
+/// The rows of `--ranked-csv`, with their header.
+fn ranked_csv(
+    ranked: &[(
+        gazegrasp_core::grasp::GraspType,
+        gazegrasp_core::grasp::Candidate,
+    )],
+    judged: &gazegrasp_sim::grasp_plan::RankedVerdicts,
+) -> String {
+    let mut s = String::from("rank,type,score,repaired,hold_capacity_kg,verdict,links,reason\n");
+    for (i, ((t, c), (v, d))) in ranked
+        .iter()
+        .zip(judged.verdicts.iter().zip(&judged.details))
+        .enumerate()
+    {
+        s += &format!(
+            "{i},{},{},{},{},{v},{},\"{}\"\n",
+            t.name(),
+            c.score,
+            u8::from(c.repaired),
+            d.hold_capacity,
+            d.links,
+            d.reason.replace('"', "\"\"")
+        );
+    }
+    s
 }
 
 /// Runs the command.
@@ -110,7 +143,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
         ),
     };
     let score = run.chosen.as_ref().map(|(_, p)| p.candidate.score);
-    let ranked = if args.judge_all {
+    let ranked = if args.judge_all || args.ranked_csv.is_some() {
         Some(judge_ranked(&planner, &scene, &cloud, &run.ranked).map_err(anyhow::Error::msg)?)
     } else {
         None
@@ -206,6 +239,10 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
                 repaired
             );
         }
+    }
+    if let (Some(path), Some(r)) = (&args.ranked_csv, &ranked) {
+        std::fs::write(path, ranked_csv(&run.ranked, r))
+            .with_context(|| format!("writing {}", path.display()))?;
     }
     if let (Some(path), Some((t, p))) = (&args.out, &run.chosen) {
         let doc = serde_json::json!({
