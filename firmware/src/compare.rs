@@ -14,7 +14,7 @@ use std::collections::{BTreeMap, HashMap};
 
 use serde::Serialize;
 
-use crate::eval::{EvalStrategy, Paired, TrialRecord, sign_test_p};
+use crate::eval::{EvalStrategy, Paired, TrialRecord, TrialSpec, sign_test_p};
 
 /// One `trials.csv`: a base seed's trials (or any set of them).
 #[derive(Clone, Debug, PartialEq)]
@@ -56,7 +56,8 @@ impl core::fmt::Display for CompareError {
             CompareError::NothingPaired => {
                 write!(
                     f,
-                    "no trial is in both evaluations (object, trial, strategy, seed, α, β)"
+                    "no trial is in both evaluations (object, trial, strategy, seed, α, β; \
+                     `--across-settings` pairs them without α and β)"
                 )
             }
         }
@@ -171,27 +172,48 @@ pub struct Comparison {
     pub flips: Vec<Flip>,
 }
 
+/// What makes a trial of one side the same trial as one of the other.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum Pairing {
+    /// Object, trial, strategy, trial seed, α and β: a change of code
+    /// under the same settings (the default).
+    #[default]
+    Settings,
+    /// Object, trial, strategy and trial seed only: the same trials under
+    /// other α or β (a calibration point against the reference). Each side
+    /// must then hold each trial under one setting only.
+    Trial,
+}
+
 type Key = (String, u32, EvalStrategy, u64, u32, u32);
 
-fn key(r: &TrialRecord) -> Key {
+fn key(r: &TrialRecord, by: Pairing) -> Key {
+    let (alpha, beta) = match by {
+        Pairing::Settings => (
+            r.spec.thresholds.alpha.to_bits(),
+            r.spec.thresholds.beta.to_bits(),
+        ),
+        Pairing::Trial => (0, 0),
+    };
     (
         r.spec.object.clone(),
         r.spec.trial,
         r.spec.strategy,
         r.spec.seed,
-        r.spec.thresholds.alpha.to_bits(),
-        r.spec.thresholds.beta.to_bits(),
+        alpha,
+        beta,
     )
 }
 
 fn index<'a>(
     side: &'static str,
     groups: &'a [Group],
+    by: Pairing,
 ) -> Result<HashMap<Key, (usize, &'a TrialRecord)>, CompareError> {
     let mut m: HashMap<Key, (usize, &TrialRecord)> = HashMap::new();
     for (g, group) in groups.iter().enumerate() {
         for r in &group.records {
-            if let Some((h, _)) = m.insert(key(r), (g, r)) {
+            if let Some((h, _)) = m.insert(key(r, by), (g, r)) {
                 return Err(CompareError::Duplicate {
                     side,
                     trial: format!(
@@ -209,11 +231,21 @@ fn index<'a>(
     Ok(m)
 }
 
-/// The same row in every column but `trial_ms` (NaN p_collision equal to NaN).
-fn same_row(a: &TrialRecord, b: &TrialRecord) -> bool {
+/// The same row in every column but `trial_ms` (NaN p_collision equal to
+/// NaN), and but α and β when paired across settings.
+fn same_row(a: &TrialRecord, b: &TrialRecord, by: Pairing) -> bool {
     let (x, y) = (&a.outcome, &b.outcome);
-    a.spec == b.spec
-        && x.success == y.success
+    let spec = match by {
+        Pairing::Settings => a.spec == b.spec,
+        Pairing::Trial => {
+            a.spec
+                == TrialSpec {
+                    thresholds: a.spec.thresholds,
+                    ..b.spec.clone()
+                }
+        }
+    };
+    spec && x.success == y.success
         && x.views_phase1 == y.views_phase1
         && x.views_phase2 == y.views_phase2
         && x.grasp_views == y.grasp_views
@@ -232,15 +264,25 @@ const ORDER: [EvalStrategy; 5] = [
     EvalStrategy::Single,
 ];
 
-/// Pairs `after`'s trials with `before`'s and reports what changed.
+/// Pairs `after`'s trials with `before`'s under the same α and β and
+/// reports what changed.
 pub fn compare(before: &[Group], after: &[Group]) -> Result<Comparison, CompareError> {
-    let b = index("before", before)?;
-    let a = index("after", after)?;
+    compare_by(before, after, Pairing::Settings)
+}
+
+/// [`compare`], pairing the trials as `by` says.
+pub fn compare_by(
+    before: &[Group],
+    after: &[Group],
+    by: Pairing,
+) -> Result<Comparison, CompareError> {
+    let b = index("before", before, by)?;
+    let a = index("after", after, by)?;
     // The paired trials in the before side's order: (group, before, after).
     let mut pairs: Vec<(usize, &TrialRecord, &TrialRecord)> = Vec::new();
     for (g, group) in before.iter().enumerate() {
         for r in &group.records {
-            if let Some((_, ra)) = a.get(&key(r)) {
+            if let Some((_, ra)) = a.get(&key(r, by)) {
                 pairs.push((g, r, ra));
             }
         }
@@ -275,7 +317,7 @@ pub fn compare(before: &[Group], after: &[Group]) -> Result<Comparison, CompareE
             let (sb, sa) = (rb.outcome.success, ra.outcome.success);
             d.before += sb as usize;
             d.after += sa as usize;
-            d.rows_changed += !same_row(rb, ra) as usize;
+            d.rows_changed += !same_row(rb, ra, by) as usize;
             d.verdicts_changed += (rb.outcome.verdict != ra.outcome.verdict) as usize;
             d.gained += (sa && !sb) as usize;
             d.lost += (sb && !sa) as usize;
@@ -503,6 +545,40 @@ mod tests {
     }
 
     #[test]
+    fn trials_under_other_settings_pair_only_across_settings() {
+        let before = groups(&[]);
+        // The same trials at α = 0.9, mug1's random trial of seed 1 lifting.
+        let mut after = groups(&[(1, "mug1", EvalStrategy::Random, "success")]);
+        for r in after.iter_mut().flat_map(|g| g.records.iter_mut()) {
+            r.spec.thresholds.alpha = 0.9;
+        }
+        assert_eq!(compare(&before, &after), Err(CompareError::NothingPaired));
+        let c = compare_by(&before, &after, Pairing::Trial).unwrap();
+        assert_eq!((c.paired, c.only_before, c.only_after), (8, 0, 0));
+        // α alone does not make a row changed; the flipped trial does.
+        let rows: usize = c.strategies.iter().map(|d| d.rows_changed).sum();
+        assert_eq!(rows, 1);
+        let random = c
+            .strategies
+            .iter()
+            .find(|d| d.strategy == "random")
+            .unwrap();
+        assert_eq!((random.gained, random.lost), (1, 0));
+        assert_eq!(c.flips.len(), 1);
+        // A side holding one trial under two settings cannot pair across them.
+        let mut both = before.clone();
+        both.extend(after.iter().cloned().map(|mut g| {
+            g.label.push_str("-a0.9");
+            g
+        }));
+        assert!(matches!(
+            compare_by(&both, &after, Pairing::Trial),
+            Err(CompareError::Duplicate { .. })
+        ));
+        assert!(compare_by(&both, &after, Pairing::Settings).is_ok());
+    }
+
+    #[test]
     fn an_evaluation_against_itself_changes_nothing() {
         let g = groups(&[]);
         let c = compare(&g, &g).unwrap();
@@ -581,7 +657,7 @@ mod tests {
             let back = read_trials_csv(&trials_csv(&recs, with_times)).unwrap();
             assert_eq!(back.len(), recs.len());
             for (a, b) in recs.iter().zip(&back) {
-                assert!(same_row(a, b), "{a:?} != {b:?}");
+                assert!(same_row(a, b, Pairing::Settings), "{a:?} != {b:?}");
                 assert_eq!(b.outcome.trial_ms, if with_times { 900.0 } else { 0.0 });
             }
         }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use gazegrasp_firmware::compare::{Group, compare, comparison_md};
+use gazegrasp_firmware::compare::{Group, Pairing, compare_by, comparison_md};
 use gazegrasp_firmware::eval::read_trials_csv;
 
 /// Arguments of `gazegrasp compare`.
@@ -27,6 +27,11 @@ pub struct CompareArgs {
     /// Print the comparison as one JSON object instead of Markdown.
     #[arg(long)]
     pub json: bool,
+    /// Pair the trials by object, trial, strategy and seed alone, not by α
+    /// and β too: the same trials under other settings (`eval --alpha 0.9`
+    /// against the reference rows). Each side must hold each trial once.
+    #[arg(long)]
+    pub across_settings: bool,
 }
 
 /// The `trials.csv` files a path stands for, in order: the file itself; a
@@ -89,7 +94,12 @@ pub fn load_groups(paths: &[PathBuf]) -> Result<Vec<Group>> {
 pub fn run(a: &CompareArgs) -> Result<()> {
     let before = load_groups(&a.before).context("the before side")?;
     let after = load_groups(&a.after).context("the after side")?;
-    let c = compare(&before, &after)?;
+    let by = if a.across_settings {
+        Pairing::Trial
+    } else {
+        Pairing::Settings
+    };
+    let c = compare_by(&before, &after, by)?;
     if a.json {
         outln!("{}", serde_json::to_string(&c)?);
     } else {
@@ -146,6 +156,28 @@ mod tests {
         std::fs::write(d.join("seed-2/trials.csv"), "object,trial\nmug1,0\n").unwrap();
         let e = format!("{:#}", load_groups(std::slice::from_ref(&d)).unwrap_err());
         assert!(e.contains("seed-2") && e.contains("line 1"), "{e}");
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn across_settings_pairs_a_calibration_run_with_the_reference() {
+        let d = scratch("across");
+        let (before, after) = (d.join("before.csv"), d.join("after.csv"));
+        std::fs::write(&before, CSV.replace("SEED", "7")).unwrap();
+        std::fs::write(
+            &after,
+            CSV.replace("SEED", "7").replace(",0.1,0.01,", ",0.9,0.01,"),
+        )
+        .unwrap();
+        let args = |across_settings| CompareArgs {
+            before: vec![before.clone()],
+            after: vec![after.clone()],
+            list: false,
+            json: true,
+            across_settings,
+        };
+        assert!(run(&args(false)).is_err(), "α differs: nothing pairs");
+        assert!(run(&args(true)).is_ok());
         let _ = std::fs::remove_dir_all(&d);
     }
 }
