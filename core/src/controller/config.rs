@@ -70,9 +70,9 @@ pub struct Config {
     /// α: a trajectory executes only when p_collision < α. 0.1 by default.
     /// p counts an unseen voxel of the path as 0.5, so α ≤ 0.5 executes
     /// only paths every voxel of which some view has seen, and 0.9 also
-    /// those with up to three unseen voxels: over thirteen evaluation
-    /// seeds 0.9 took 4.14 grasp views against 4.75, for nbv 354 lifts of
-    /// 728 against 361 and 7 collisions against 4 (README, "Calibration").
+    /// those with up to three unseen voxels: over twenty evaluation seeds
+    /// 0.9 took 4.13 grasp views against 4.73, for nbv 555 lifts of 1 120
+    /// against 559 and 8 collisions against 4 (README, "Calibration").
     pub alpha: f32,
     /// β: safety exploration stops when the chosen view's u2 ≤ β. 0.01 by
     /// default since 2026-12-22: the most lifts of the α/β sweep within the
