@@ -62,20 +62,47 @@ fn ranked_csv_has_a_row_per_candidate_agreeing_with_the_summary() {
     let mut lines = text.lines();
     assert_eq!(
         lines.next(),
-        Some("rank,type,score,repaired,hold_capacity_kg,verdict,links,reason")
+        Some(
+            "rank,type,score,repaired,hold_capacity_kg,verdict,links,judge_links,hold_links,reason"
+        )
     );
-    let rows: Vec<Vec<&str>> = lines.map(|l| l.splitn(8, ',').collect()).collect();
+    let rows: Vec<Vec<&str>> = lines.map(|l| l.splitn(10, ',').collect()).collect();
     // `--ranked-csv` judges every candidate (as `--judge-all`): one row each,
     // in ranking order, whose verdicts add up to the summary's counts.
     assert_eq!(rows.len() as u64, s["candidates"].as_u64().unwrap());
     for (i, r) in rows.iter().enumerate() {
-        assert_eq!(r.len(), 8, "{r:?}");
+        assert_eq!(r.len(), 10, "{r:?}");
         assert_eq!(r[0], i.to_string());
         assert_eq!(r[1], "pinch");
         let cap: f32 = r[4].parse().unwrap();
         assert!((0.0..=2.2).contains(&cap), "{r:?}");
-        assert!(r[7].starts_with('"') && r[7].ends_with('"'), "{r:?}");
+        // The judge's links, by name, as many as the count, and named in
+        // its reason; the hold test's, on Γ, by name.
+        let judge: Vec<&str> = r[7].split_whitespace().collect();
+        assert_eq!(judge.len().to_string(), r[6], "{r:?}");
+        if !judge.is_empty() {
+            assert!(r[9].contains(&format!("[{}]", judge.join(", "))), "{r:?}");
+        }
+        assert!(
+            r[8].split_whitespace().all(|n| n.starts_with("thumb.")
+                || n.starts_with("index.")
+                || n.starts_with("middle.")
+                || n.starts_with("ring.")
+                || n.starts_with("little.")
+                || n == "palm"),
+            "{r:?}"
+        );
+        assert!(r[9].starts_with('"') && r[9].ends_with('"'), "{r:?}");
     }
+    // The summary's agreement is the rows' own: rows that reached the
+    // object whose two link lists are equal.
+    let reached: Vec<_> = rows.iter().filter(|r| r[5] != "collision").collect();
+    assert_eq!(
+        reached.len() as u64,
+        s["judged"]["reached"].as_u64().unwrap()
+    );
+    let agree = reached.iter().filter(|r| r[7] == r[8]).count() as u64;
+    assert_eq!(agree, s["judged"]["links_agree"].as_u64().unwrap());
     let judged = &s["judged"];
     for v in ["success", "slip", "collision", "no_contact"] {
         let n = rows.iter().filter(|r| r[5] == v).count() as u64;

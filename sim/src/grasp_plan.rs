@@ -10,7 +10,7 @@ use gazegrasp_core::grasp::{
     Candidate, ContactConfig, Demonstration, Fork, GraspModel, GraspPlan, GraspType, LearnConfig,
     OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace, QueryKernel,
 };
-use gazegrasp_core::hand::LINKS;
+use gazegrasp_core::hand::{LINKS, LinkId};
 use gazegrasp_core::math::{Aabb, Point3, Vec3};
 use gazegrasp_core::perception::{
     BackprojectConfig, CloudPoint, FeatureConfig, IndexEntry, Label, ObjectCloud, PerceptionConfig,
@@ -269,6 +269,12 @@ pub struct JudgedCandidate {
     /// Links touching the object after the judge's closure (0 when the
     /// approach collided).
     pub links: usize,
+    /// Those links, ascending.
+    pub judge_links: Vec<LinkId>,
+    /// The links the planner's hold test takes contacts on, on Γ
+    /// ([`Planner::hold_links`]), ascending: where Γ predicts the grasp
+    /// touches, beside `judge_links`, where it does.
+    pub hold_links: Vec<LinkId>,
     /// The judge's one-line reason (for a slip it names the lift case that
     /// failed).
     pub reason: String,
@@ -287,6 +293,26 @@ impl RankedVerdicts {
     /// Rank (0 = the planner's choice) of the first candidate that lifts.
     pub fn first_success(&self) -> Option<usize> {
         self.verdicts.iter().position(|v| *v == "success")
+    }
+
+    /// Of the candidates whose approach did not collide (the judge closed
+    /// the hand on them), how many the hold test touches on Γ with exactly
+    /// the links the judge's closure touches on the true geometry: `(agree,
+    /// reached)`.
+    pub fn links_agree(&self) -> (usize, usize) {
+        let reached = self
+            .verdicts
+            .iter()
+            .zip(&self.details)
+            .filter(|(v, _)| **v != "collision");
+        let (mut agree, mut n) = (0, 0);
+        for (_, d) in reached {
+            n += 1;
+            if d.hold_links == d.judge_links {
+                agree += 1;
+            }
+        }
+        (agree, n)
     }
 
     /// Candidates among the best `n` that lift.
@@ -316,6 +342,7 @@ pub fn judge_ranked(
     // The hold test needs Γ indexed as the planner indexed it: one
     // workspace per grasp type, prepared once for all its candidates.
     let mut capacity = vec![0.0f32; ranked.len()];
+    let mut hold_links: Vec<Vec<LinkId>> = vec![Vec::new(); ranked.len()];
     let mut types: Vec<GraspType> = ranked.iter().map(|(t, _)| *t).collect();
     types.sort();
     types.dedup();
@@ -330,20 +357,28 @@ pub fn judge_ranked(
         for (i, (ct, c)) in ranked.iter().enumerate() {
             if *ct == t {
                 capacity[i] = planner.hold_capacity(&m, &ws, cloud, c, &target);
+                let mask = planner.hold_links(&m, &ws, cloud, c);
+                hold_links[i] = (0..LINKS)
+                    .filter(|&l| mask[l])
+                    .map(|l| LinkId(l as u8))
+                    .collect();
             }
         }
         models.push((t, m));
     }
     let mut out = RankedVerdicts::default();
-    for ((t, c), hold_capacity) in ranked.iter().zip(capacity) {
+    for (((t, c), hold_capacity), hold_links) in ranked.iter().zip(capacity).zip(hold_links) {
         let m = &models.iter().find(|(mt, _)| mt == t).ok_or("model")?.1;
         let p: GraspPlan = planner
             .describe(m, cloud, c, &ContactConfig::default())
             .map_err(|e| e.to_string())?;
         let j = judge_plan(scene, &p).ok_or("the scene has no object to judge")?;
         out.verdicts.push(j.verdict.name());
+        let judge_links = Judge::contact_links(&j.contacts);
         out.details.push(JudgedCandidate {
-            links: Judge::contact_links(&j.contacts).len(),
+            links: judge_links.len(),
+            judge_links,
+            hold_links,
             reason: j.reason,
             hold_capacity,
         });

@@ -2,7 +2,9 @@
 //! grasp's, each candidate judged on its own.
 use gazegrasp_core::grasp::GraspType;
 use gazegrasp_core::grasp::hold::HOLD_LADDER;
-use gazegrasp_sim::grasp_plan::{judge_plan, judge_ranked, object_cloud, plan, scene_planner};
+use gazegrasp_sim::grasp_plan::{
+    builtin_model, judge_plan, judge_ranked, object_cloud, plan, scene_planner,
+};
 use gazegrasp_sim::objects::BUILTIN_OBJECTS;
 use gazegrasp_sim::scene::object_scene;
 use gazegrasp_sim::threads::Threads;
@@ -49,6 +51,7 @@ fn every_ranked_candidate_gets_its_own_verdict() {
     // Beside each verdict, what the judge's closure touched and what the
     // planner's hold test made of the candidate on Γ.
     assert_eq!(r.details.len(), r.verdicts.len());
+    let pinch = builtin_model(GraspType::Pinch).unwrap();
     for (v, d) in r.verdicts.iter().zip(&r.details) {
         match *v {
             "collision" => assert_eq!(d.links, 0, "{d:?}"),
@@ -60,7 +63,34 @@ fn every_ranked_candidate_gets_its_own_verdict() {
             d.hold_capacity == 0.0 || HOLD_LADDER.contains(&d.hold_capacity),
             "{d:?}"
         );
+        // The judge's links are the ones its reason names, in order.
+        assert_eq!(d.judge_links.len(), d.links, "{d:?}");
+        if matches!(*v, "success" | "slip") {
+            let names: Vec<&str> = d.judge_links.iter().map(|l| l.name()).collect();
+            assert!(
+                d.reason.contains(&format!("[{}]", names.join(", "))),
+                "{d:?}"
+            );
+        }
+        // Contacts that hold something are on some link; the hold test
+        // takes them on the planned (involved) links only.
+        if d.hold_capacity > 0.0 {
+            assert!(!d.hold_links.is_empty(), "{d:?}");
+        }
+        assert!(d.hold_links.windows(2).all(|w| w[0] < w[1]), "{d:?}");
+        assert!(
+            d.hold_links.iter().all(|l| pinch.involved[l.index()]),
+            "{d:?}"
+        );
     }
+    // Measured 2026-12-25: Γ's links and the judge's agree on some of the
+    // candidates that reach the can, and not on all of them.
+    let (agree, reached) = r.links_agree();
+    assert!(reached > 0 && agree <= reached, "{agree} of {reached}");
+    assert_eq!(
+        reached,
+        r.verdicts.iter().filter(|v| **v != "collision").count()
+    );
     // Measured 2026-12-25: the best candidate's contacts on Γ hold 0.2 kg
     // (so it ranks as not holding 0.3 kg), most others' nothing.
     assert!(r.details.iter().any(|d| d.hold_capacity > 0.0));

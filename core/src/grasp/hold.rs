@@ -113,6 +113,8 @@ struct PointContact {
     p: Vec3,
     push: Vec3,
     slot: u8,
+    /// The link the contact is on.
+    link: u8,
 }
 
 impl Planner {
@@ -170,6 +172,27 @@ impl Planner {
             }
         }
         lo.checked_sub(1).map_or(0.0, |i| HOLD_LADDER[i])
+    }
+
+    /// The links the hold test takes contacts on for `cand`: `mask[l]` is
+    /// true for each involved link whose pad, after the closure on Γ, faces
+    /// a cloud point within the touch distance (see the module doc). Beside
+    /// the links touching after the judge's closure on the true geometry,
+    /// this tells how well Γ predicts the contacts a grasp will make.
+    pub fn hold_links<const K: usize, const C: usize>(
+        &self,
+        model: &GraspModel<K, C>,
+        ws: &PlannerWorkspace<'_>,
+        cloud: &[SurfacePoint],
+        cand: &Candidate,
+    ) -> [bool; LINKS] {
+        let mut mask = [false; LINKS];
+        for c in self.hold_contacts(model, ws, cloud, cand).0.iter() {
+            if let Some(m) = mask.get_mut(c.link as usize) {
+                *m = true;
+            }
+        }
+        mask
     }
 
     /// The hold test's point contacts of a candidate, and the number of
@@ -257,6 +280,7 @@ impl Planner {
                         p: s.p,
                         push,
                         slot: slots,
+                        link: l as u8,
                     });
                 }
             }
@@ -392,6 +416,7 @@ mod tests {
             p,
             push: push.normalize(),
             slot,
+            link: slot,
         }
     }
 

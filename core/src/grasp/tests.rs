@@ -4,7 +4,7 @@ use std::vec;
 use std::vec::Vec;
 
 use super::*;
-use crate::hand::LINKS;
+use crate::hand::{Finger, LINKS};
 use crate::math::{Pose, Rot3, Vec3};
 use crate::rng::Prng;
 use crate::surface::SurfacePoint;
@@ -1245,6 +1245,44 @@ fn hold_capacity_is_the_largest_rung_the_contacts_hold() {
     let mut far = c;
     far.world_from_hand.translation.vector += Vec3::new(0.5, 0.0, 0.0);
     assert_eq!(planner.hold_capacity(&m, &ws, &cloud, &far, &target), 0.0);
+    assert_eq!(planner.hold_links(&m, &ws, &cloud, &far), [false; LINKS]);
+}
+
+#[test]
+fn the_hold_links_of_the_demonstrated_pinch_oppose_the_thumb_to_a_finger() {
+    let (m, cloud, demo) = learn(PINCH);
+    let d = Demonstration::parse(PINCH).unwrap();
+    let planner = Planner::new(PlannerConfig {
+        table: Some(Plane {
+            normal: Vec3::z(),
+            offset: 0.0,
+        }),
+        ..PlannerConfig::default()
+    });
+    let mut b = Buffers::new(cloud.len(), 4096, 3000);
+    let mut ws = b.ws();
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
+    let mut c = Candidate::ZERO;
+    c.world_from_hand = demo;
+    c.config = d.header.grasp;
+    let links = planner.hold_links(&m, &ws, &cloud, &c);
+    // Only involved links carry contacts, and the pinch holds its box
+    // (the test above) by a thumb link against a finger link.
+    for (l, &on) in links.iter().enumerate() {
+        assert!(!on || m.involved[l], "link {l} is not involved");
+    }
+    let of = |f: Finger| (0..3).any(|k| links[1 + 3 * f.index() + k]);
+    assert!(of(Finger::Thumb), "{links:?}");
+    assert!(
+        [Finger::Index, Finger::Middle, Finger::Ring, Finger::Little]
+            .into_iter()
+            .any(of),
+        "{links:?}"
+    );
+    // Fewer links than the hand has: the palm and the uninvolved fingers
+    // carry none.
+    assert!(!links[0], "{links:?}");
+    assert!(links.iter().filter(|&&on| on).count() < LINKS);
 }
 
 #[test]

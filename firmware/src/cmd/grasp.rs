@@ -39,8 +39,9 @@ pub struct GraspArgs {
     pub judge_all: bool,
     /// With the judge on every candidate (implies `--judge-all`), write one
     /// CSV row per ranked candidate: rank, type, score, repair tier, the hold
-    /// test's capacity on Γ (kg), the judge's verdict, the links touching
-    /// after its closure and its reason.
+    /// test's capacity on Γ (kg), the judge's verdict, how many links touch
+    /// after its closure, which (space-separated names), which links the
+    /// hold test takes contacts on on Γ, and the judge's reason.
     #[arg(long, value_name = "FILE.csv")]
     pub ranked_csv: Option<std::path::PathBuf>,
     /// Write the chosen grasp (pose, configuration, contacts, τ, F_τ) as JSON.
@@ -74,19 +75,26 @@ fn ranked_csv(
     )],
     judged: &gazegrasp_sim::grasp_plan::RankedVerdicts,
 ) -> String {
-    let mut s = String::from("rank,type,score,repaired,hold_capacity_kg,verdict,links,reason\n");
+    let mut s = String::from(
+        "rank,type,score,repaired,hold_capacity_kg,verdict,links,judge_links,hold_links,reason\n",
+    );
+    let names = |ls: &[gazegrasp_core::hand::LinkId]| {
+        ls.iter().map(|l| l.name()).collect::<Vec<_>>().join(" ")
+    };
     for (i, ((t, c), (v, d))) in ranked
         .iter()
         .zip(judged.verdicts.iter().zip(&judged.details))
         .enumerate()
     {
         s += &format!(
-            "{i},{},{},{},{},{v},{},\"{}\"\n",
+            "{i},{},{},{},{},{v},{},{},{},\"{}\"\n",
             t.name(),
             c.score,
             u8::from(c.repaired),
             d.hold_capacity,
             d.links,
+            names(&d.judge_links),
+            names(&d.hold_links),
             d.reason.replace('"', "\"\"")
         );
     }
@@ -238,6 +246,12 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
                 repaired_lift.unwrap_or(0),
                 repaired
             );
+            let (agree, reached) = r.links_agree();
+            outln!(
+                "  links touching: the hold test's on Γ are the judge's on {} of the {} that reach the object",
+                agree,
+                reached
+            );
         }
     }
     if let (Some(path), Some(r)) = (&args.ranked_csv, &ranked) {
@@ -286,6 +300,8 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
                     "first_success_rank": r.first_success(),
                     "top10_success": r.success_in_top(10),
                     "repaired_success": repaired_lift,
+                    "reached": r.links_agree().1,
+                    "links_agree": r.links_agree().0,
                 }),
             );
         }
