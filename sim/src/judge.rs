@@ -9,7 +9,10 @@
 //! 2. **Closure.** From the open configuration at the final pose, each finger
 //!    closes along the straight joint-space line through its planned grasp
 //!    configuration, and on to the joint limits, until one of its links touches
-//!    the true mesh (or the table); the touch is found by bisection.
+//!    the true mesh (or the table); the touch is found by bisection. With
+//!    [`JudgeConfig::wrap`] (off by default) a finger stopped by its proximal
+//!    link alone closes its middle joint on, as joint impedance control
+//!    would drive it.
 //! 3. **Lift.** Every link (and the palm) within a small tolerance of the mesh
 //!    gives a point contact with Coulomb friction μ (0.5), its cone linearised
 //!    with 8 edges, pushing along the surface's normal there (a box corner
@@ -60,6 +63,10 @@ pub struct JudgeConfig {
     pub closure_step: f32,
     /// Fewer links touching the object than this is "no contact".
     pub min_contacts: usize,
+    /// A finger whose proximal link alone meets the object goes on closing
+    /// its middle joint (J3, with J4 coupled to it), as the hand's joint
+    /// impedance control drives J3 on toward its target once J2 is blocked.
+    pub wrap: bool,
 }
 
 impl Default for JudgeConfig {
@@ -75,6 +82,7 @@ impl Default for JudgeConfig {
             contact_tolerance: 0.0015,
             closure_step: 0.03,
             min_contacts: 2,
+            wrap: false,
         }
     }
 }
@@ -212,6 +220,30 @@ fn obb_iso(b: &Obb) -> (parry3d::math::Isometry<f32>, Cuboid) {
         &nalgebra::Rotation3::from_matrix_unchecked(b.axes),
     );
     (Pose::from_parts(b.center.into(), rot), Cuboid::new(b.half))
+}
+
+/// Marches `s` from `from` to `to` in steps of `step` until `blocked`, then
+/// bisects the first blocked step: `(lo, hi)` with `lo` free and `hi`
+/// blocked, or `None` when nothing blocks up to `to`.
+fn first_block(from: f32, to: f32, step: f32, blocked: impl Fn(f32) -> bool) -> Option<(f32, f32)> {
+    let mut s = from;
+    while s < to {
+        let next = (s + step).min(to);
+        if blocked(next) {
+            let (mut lo, mut hi) = (s, next);
+            for _ in 0..8 {
+                let mid = 0.5 * (lo + hi);
+                if blocked(mid) {
+                    hi = mid;
+                } else {
+                    lo = mid;
+                }
+            }
+            return Some((lo, hi));
+        }
+        s = next;
+    }
+    None
 }
 
 impl Judge {
@@ -410,14 +442,15 @@ impl Judge {
         let at = |s: f32| -> [f32; 3] {
             core::array::from_fn(|k| (o[k] + d[k] * s).clamp(JOINT_MIN[k], JOINT_MAX[k]))
         };
-        let blocked = |s: f32| -> bool {
+        // Which of the finger's links (proximal, middle, distal) touch at `q`.
+        let touching = |q: [f32; 3]| -> [bool; 3] {
             let mut c = *base;
-            c.q[i] = at(s);
+            c.q[i] = q;
             self.hand
                 .finger_boxes(pose, &c, f)
-                .iter()
-                .any(|b| self.touches_object(world, b) || self.touches_table(world, b))
+                .map(|b| self.touches_object(world, &b) || self.touches_table(world, &b))
         };
+        let blocked = |s: f32| -> bool { touching(at(s)).iter().any(|t| *t) };
         // Longest useful travel: until every joint stops at a limit.
         let mut s_max: f32 = 0.0;
         for k in 1..3 {
@@ -431,24 +464,32 @@ impl Judge {
             return at(0.0);
         }
         let step = self.cfg.closure_step.max(1e-3);
-        let mut s = 0.0;
-        while s < s_max {
-            let next = (s + step).min(s_max);
-            if blocked(next) {
-                let (mut lo, mut hi) = (s, next);
-                for _ in 0..8 {
-                    let mid = 0.5 * (lo + hi);
-                    if blocked(mid) {
-                        hi = mid;
-                    } else {
-                        lo = mid;
-                    }
-                }
-                return at(lo);
-            }
-            s = next;
+        let Some((lo, hi)) = first_block(0.0, s_max, step, blocked) else {
+            return at(s_max);
+        };
+        let stop = at(lo);
+        if !self.cfg.wrap || touching(at(hi)) != [true, false, false] {
+            return stop;
         }
-        at(s_max)
+        // The proximal link alone is blocked: J2 stays, J3 (and J4) close
+        // on until the middle or distal link meets the object or J3 its
+        // limit.
+        let wrapped = |t: f32| -> [f32; 3] {
+            [
+                stop[0],
+                stop[1],
+                (stop[2] + t).clamp(JOINT_MIN[2], JOINT_MAX[2]),
+            ]
+        };
+        let t_max = (JOINT_MAX[2] - stop[2]).max(0.0);
+        let outer = |t: f32| -> bool {
+            let h = touching(wrapped(t));
+            h[1] || h[2]
+        };
+        match first_block(0.0, t_max, step, outer) {
+            Some((lo, _)) => wrapped(lo),
+            None => wrapped(t_max),
+        }
     }
 
     /// Contact points after the closure: each box's surface is sampled on a
@@ -766,6 +807,68 @@ mod tests {
             4,
         )
         .unwrap()
+    }
+
+    /// The index finger closing from open along J2 = J3 (to 1 rad each)
+    /// against a small block placed inside one of its links (0 proximal, 2
+    /// distal) as that link is half way: which config each closure reaches,
+    /// and which of the finger's links then touch the block.
+    fn close_on_block(link: usize, wrap: bool) -> ([f32; 3], [bool; 3]) {
+        let judge = Judge::new(JudgeConfig {
+            wrap,
+            ..JudgeConfig::default()
+        });
+        let pose = Pose::identity();
+        let open = HandConfig::OPEN;
+        let mut target = HandConfig::OPEN;
+        target.q[Finger::Index.index()] = [0.0, 1.0, 1.0];
+        let mid = HandConfig::lerp(&open, &target, 0.5);
+        let b = judge.hand.finger_boxes(&pose, &mid, Finger::Index)[link];
+        // Towards the link's tip end, clear of the open finger.
+        let (mut iso, _) = obb_iso(&b);
+        iso.translation.vector += b.axes * Vec3::new(0.0, 0.4 * b.half.y, 0.0);
+        let block = Cuboid::new(Vec3::repeat(0.003));
+        let world = JudgeWorld {
+            object: &block,
+            world_from_object: iso,
+            mass: 0.1,
+            com: Point3::from(b.center),
+            table_z: None,
+        };
+        let fin = judge.close(&world, &pose, &open, &target);
+        let mut at = open;
+        at.q[Finger::Index.index()] = fin.q[Finger::Index.index()];
+        let touch = judge
+            .hand
+            .finger_boxes(&pose, &at, Finger::Index)
+            .map(|bx| {
+                let (i, c) = obb_iso(&bx);
+                let grown = Cuboid::new(c.half_extents + Vec3::repeat(1e-4));
+                query::intersection_test(&i, &grown, &world.world_from_object, world.object)
+                    .unwrap_or(false)
+            });
+        (fin.q[Finger::Index.index()], touch)
+    }
+
+    #[test]
+    fn wrapping_closes_the_middle_joint_on_only_when_the_proximal_link_alone_is_blocked() {
+        // The block meets the proximal link first. Stopped at that touch, the
+        // finger keeps J2 = J3 (its line); wrapped, J2 stays and J3 goes on,
+        // to its limit here (the block is behind the curling middle and
+        // distal links).
+        let (stop, touch) = close_on_block(0, false);
+        assert!(touch[0] && !touch[1] && !touch[2], "{touch:?}");
+        assert!(stop[1] > 0.05 && stop[1] < 0.5, "{stop:?}");
+        assert!((stop[1] - stop[2]).abs() < 1e-5, "{stop:?}");
+        let (wrapped, wtouch) = close_on_block(0, true);
+        assert_eq!(wrapped[0], stop[0]);
+        assert_eq!(wrapped[1], stop[1]);
+        assert_eq!(wrapped[2], JOINT_MAX[2], "{wrapped:?} against {stop:?}");
+        assert!(wtouch[0], "{wtouch:?}");
+        // Met first by the distal link, both closures stop there alike.
+        let (stop, touch) = close_on_block(2, false);
+        assert!(touch[2], "{touch:?}");
+        assert_eq!(close_on_block(2, true).0, stop);
     }
 
     #[test]
