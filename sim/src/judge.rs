@@ -450,7 +450,14 @@ impl Judge {
                 .finger_boxes(pose, &c, f)
                 .map(|b| self.touches_object(world, &b) || self.touches_table(world, &b))
         };
-        let blocked = |s: f32| -> bool { touching(at(s)).iter().any(|t| *t) };
+        let blocked = |s: f32| -> bool {
+            let mut c = *base;
+            c.q[i] = at(s);
+            self.hand
+                .finger_boxes(pose, &c, f)
+                .iter()
+                .any(|b| self.touches_object(world, b) || self.touches_table(world, b))
+        };
         // Longest useful travel: until every joint stops at a limit.
         let mut s_max: f32 = 0.0;
         for k in 1..3 {
