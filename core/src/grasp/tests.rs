@@ -1206,24 +1206,31 @@ fn the_demonstrated_pinch_holds_its_own_box_at_every_contact_radius() {
     }
 }
 
-#[test]
-fn hold_capacity_is_the_largest_rung_the_contacts_hold() {
+/// The pinch's model and training cloud, a planner with the table at z = 0,
+/// and the demonstrated grasp as a candidate.
+fn the_demonstrated_pinch() -> (GraspModel, Vec<SurfacePoint>, Planner, Candidate) {
     let (m, cloud, demo) = learn(PINCH);
     let d = Demonstration::parse(PINCH).unwrap();
-    let up = Vec3::z();
     let planner = Planner::new(PlannerConfig {
         table: Some(Plane {
-            normal: up,
+            normal: Vec3::z(),
             offset: 0.0,
         }),
         ..PlannerConfig::default()
     });
-    let mut b = Buffers::new(cloud.len(), 4096, 3000);
-    let mut ws = b.ws();
-    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
     let mut c = Candidate::ZERO;
     c.world_from_hand = demo;
     c.config = d.header.grasp;
+    (m, cloud, planner, c)
+}
+
+#[test]
+fn hold_capacity_is_the_largest_rung_the_contacts_hold() {
+    let (m, cloud, planner, c) = the_demonstrated_pinch();
+    let up = Vec3::z();
+    let mut b = Buffers::new(cloud.len(), 4096, 3000);
+    let mut ws = b.ws();
+    planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
     let target = hold::HoldTarget::of_cloud(&cloud, up, 1.0).unwrap();
     let kg = planner.hold_capacity(&m, &ws, &cloud, &c, &target);
     let at = |mass: f32| hold::HoldTarget::of_cloud(&cloud, up, mass).unwrap();
@@ -1250,21 +1257,10 @@ fn hold_capacity_is_the_largest_rung_the_contacts_hold() {
 
 #[test]
 fn the_hold_links_of_the_demonstrated_pinch_oppose_the_thumb_to_a_finger() {
-    let (m, cloud, demo) = learn(PINCH);
-    let d = Demonstration::parse(PINCH).unwrap();
-    let planner = Planner::new(PlannerConfig {
-        table: Some(Plane {
-            normal: Vec3::z(),
-            offset: 0.0,
-        }),
-        ..PlannerConfig::default()
-    });
+    let (m, cloud, planner, c) = the_demonstrated_pinch();
     let mut b = Buffers::new(cloud.len(), 4096, 3000);
     let mut ws = b.ws();
     planner.prepare(&m, &cloud, &mut ws, 1).unwrap();
-    let mut c = Candidate::ZERO;
-    c.world_from_hand = demo;
-    c.config = d.header.grasp;
     let links = planner.hold_links(&m, &ws, &cloud, &c);
     // Only involved links carry contacts, and the pinch holds its box
     // (the test above) by a thumb link against a finger link.
