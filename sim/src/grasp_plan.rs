@@ -300,19 +300,18 @@ impl RankedVerdicts {
     /// the links the judge's closure touches on the true geometry: `(agree,
     /// reached)`.
     pub fn links_agree(&self) -> (usize, usize) {
-        let reached = self
+        let reached: Vec<&JudgedCandidate> = self
             .verdicts
             .iter()
             .zip(&self.details)
-            .filter(|(v, _)| **v != "collision");
-        let (mut agree, mut n) = (0, 0);
-        for (_, d) in reached {
-            n += 1;
-            if d.hold_links == d.judge_links {
-                agree += 1;
-            }
-        }
-        (agree, n)
+            .filter(|(v, _)| **v != "collision")
+            .map(|(_, d)| d)
+            .collect();
+        let agree = reached
+            .iter()
+            .filter(|d| d.hold_links == d.judge_links)
+            .count();
+        (agree, reached.len())
     }
 
     /// Candidates among the best `n` that lift.

@@ -442,22 +442,16 @@ impl Judge {
         let at = |s: f32| -> [f32; 3] {
             core::array::from_fn(|k| (o[k] + d[k] * s).clamp(JOINT_MIN[k], JOINT_MAX[k]))
         };
-        // Which of the finger's links (proximal, middle, distal) touch at `q`.
-        let touching = |q: [f32; 3]| -> [bool; 3] {
+        // The finger's boxes (proximal, middle, distal) at `q`, and whether
+        // one touches something.
+        let boxes_at = |q: [f32; 3]| {
             let mut c = *base;
             c.q[i] = q;
-            self.hand
-                .finger_boxes(pose, &c, f)
-                .map(|b| self.touches_object(world, &b) || self.touches_table(world, &b))
+            self.hand.finger_boxes(pose, &c, f)
         };
-        let blocked = |s: f32| -> bool {
-            let mut c = *base;
-            c.q[i] = at(s);
-            self.hand
-                .finger_boxes(pose, &c, f)
-                .iter()
-                .any(|b| self.touches_object(world, b) || self.touches_table(world, b))
-        };
+        let hits = |b: &Obb| self.touches_object(world, b) || self.touches_table(world, b);
+        let touching = |q: [f32; 3]| -> [bool; 3] { boxes_at(q).map(|b| hits(&b)) };
+        let blocked = |s: f32| -> bool { boxes_at(at(s)).iter().any(hits) };
         // Longest useful travel: until every joint stops at a limit.
         let mut s_max: f32 = 0.0;
         for k in 1..3 {

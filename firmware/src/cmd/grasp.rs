@@ -290,6 +290,7 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
             "reason": reason,
         });
         if let (Some(r), Some(m)) = (&ranked, summary.as_object_mut()) {
+            let (agree, reached) = r.links_agree();
             m.insert(
                 "judged".into(),
                 serde_json::json!({
@@ -300,8 +301,8 @@ pub fn run(args: &GraspArgs) -> anyhow::Result<()> {
                     "first_success_rank": r.first_success(),
                     "top10_success": r.success_in_top(10),
                     "repaired_success": repaired_lift,
-                    "reached": r.links_agree().1,
-                    "links_agree": r.links_agree().0,
+                    "reached": reached,
+                    "links_agree": agree,
                 }),
             );
         }
