@@ -224,6 +224,10 @@ pub struct TrialSetup {
     pub active: ActiveConfig,
     /// Camera noise on or off.
     pub noise: bool,
+    /// The camera's projector shadows on or off (off by default:
+    /// [`gazegrasp_sim::camera::CarmineConfig::with_projector_shadows`];
+    /// firmware/EVALUATION.md, "Projector shadows").
+    pub shadows: bool,
     /// Storage capacities.
     pub capacities: Capacities,
     /// Give up after this much simulated time.
@@ -261,6 +265,7 @@ impl TrialSetup {
             controller: Config::default(),
             active: ActiveConfig::standard(),
             noise: true,
+            shadows: false,
             capacities: Capacities::default(),
             max_sim_time: Duration::from_secs(900),
             camera: CameraMode::Vga,
@@ -284,6 +289,7 @@ impl TrialSetup {
             controller,
             active,
             noise,
+            shadows,
             capacities,
             max_sim_time,
             camera,
@@ -311,6 +317,7 @@ impl TrialSetup {
             && *controller == other.controller
             && *active == other.active
             && *noise == other.noise
+            && *shadows == other.shadows
             && *capacities == other.capacities
             && *max_sim_time == other.max_sim_time
             && *camera == other.camera
@@ -831,11 +838,17 @@ pub struct Trial<'s, 'd, D: Devices> {
 }
 
 impl TrialSetup {
-    /// The camera model of the trial (image size, noise on or off).
+    /// The camera model of the trial (image size, noise and projector
+    /// shadows on or off).
     pub fn camera_config(&self) -> CarmineConfig {
         let base = match self.camera {
             CameraMode::Vga => CarmineConfig::vga(),
             CameraMode::Qvga => CarmineConfig::qvga(),
+        };
+        let base = if self.shadows {
+            base.with_projector_shadows()
+        } else {
+            base
         };
         if self.noise { base } else { base.noise_free() }
     }

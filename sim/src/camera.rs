@@ -36,6 +36,18 @@ use crate::scene::{LABEL_NONE, Scene};
 /// Stream tag under the camera seed for depth noise.
 pub const STREAM_CAMERA: u64 = 0x4341_4d45; // "CAME"
 
+/// The distance between the PS1080's pattern emitter and its depth CMOS,
+/// metres: OpenNI2's `fEmitterDCmosDistance`, 7.5 cm in the reference
+/// shift-to-depth constants (DOMAIN.md, DCL). Which side of the camera the
+/// projector is on only mirrors the shadows; here it is +x (image right), so
+/// shadows fall on the image-left side of objects, as in Kinect-class frames.
+pub const CARMINE_PROJECTOR_BASELINE_M: f32 = 0.075;
+
+/// How far short of a surface point the projector's ray may meet something
+/// without shadowing it, metres (the surface itself, hit at a slightly
+/// different place through its triangles' tolerance).
+const SHADOW_TOLERANCE_M: f32 = 0.002;
+
 /// Which parts of the sensor model are on.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct NoiseModel {
@@ -79,6 +91,14 @@ pub struct CarmineConfig {
     pub max_incidence_rad: f32,
     /// The noise model.
     pub noise: NoiseModel,
+    /// Distance from the IR camera to the pattern projector along the
+    /// camera's +x axis, metres (0 = no projector shadows). A structured-light
+    /// camera measures only surfaces both its camera and its projector see:
+    /// a point the projector's ray meets something before is in shadow and
+    /// gives no depth (Kinect-class frames' occlusion shadows beside
+    /// objects). Off in [`CarmineConfig::vga`]; see
+    /// [`CarmineConfig::with_projector_shadows`].
+    pub projector_baseline_m: f32,
 }
 
 impl CarmineConfig {
@@ -90,6 +110,7 @@ impl CarmineConfig {
             max_range_m: 1.4,
             max_incidence_rad: 75f32.to_radians(),
             noise: NoiseModel::CARMINE,
+            projector_baseline_m: 0.0,
         }
     }
 
@@ -98,6 +119,15 @@ impl CarmineConfig {
         CarmineConfig {
             intrinsics: Intrinsics::CARMINE_1_09.decimated(2),
             ..CarmineConfig::vga()
+        }
+    }
+
+    /// The same camera with its projector's shadows: the pattern projector
+    /// [`CARMINE_PROJECTOR_BASELINE_M`] along the camera's +x axis.
+    pub fn with_projector_shadows(self) -> CarmineConfig {
+        CarmineConfig {
+            projector_baseline_m: CARMINE_PROJECTOR_BASELINE_M,
+            ..self
         }
     }
 
@@ -308,6 +338,19 @@ impl Carmine {
         // Cast somewhat beyond max range so noise can bring a far point back in.
         let max_t = (self.config.max_range_m * 1.1 + 0.05) * len;
         let hit = scene.cast_ray(origin, &dir, max_t)?;
+        let b = self.config.projector_baseline_m;
+        if b > 0.0 {
+            let projector = origin + pose.rotation * Vec3::new(b, 0.0, 0.0);
+            let to = (origin + dir * hit.t) - projector;
+            let dist = to.norm();
+            if dist > SHADOW_TOLERANCE_M
+                && scene
+                    .cast_ray(&projector, &(to / dist), dist - SHADOW_TOLERANCE_M)
+                    .is_some()
+            {
+                return None;
+            }
+        }
         let cos = hit.normal.dot(&dir).abs().min(1.0);
         Some((hit.t / len, acos_unit(cos), hit.label))
     }

@@ -35,6 +35,9 @@ pub struct ConsoleArgs {
     /// Camera noise: on or off.
     #[arg(long, default_value = "on")]
     pub noise: String,
+    /// The projector's shadows: on or off (as `run --shadows`).
+    #[arg(long, default_value = "off")]
+    pub shadows: String,
     /// Keep the objects at their built poses.
     #[arg(long)]
     pub no_jitter: bool,
@@ -63,6 +66,7 @@ pub fn run(args: &ConsoleArgs) -> anyhow::Result<()> {
         beta: args.beta,
         grasp_type: args.grasp_type.clone(),
         noise: args.noise.clone(),
+        shadows: args.shadows.clone(),
         no_jitter: args.no_jitter,
         planner: args.planner.clone(),
         threads: args.threads,

@@ -73,6 +73,11 @@ pub struct EvalArgs {
     /// Simulated camera: vga (640×480, the paper's) or qvga (decimated 320×240).
     #[arg(long, default_value = "vga")]
     pub camera: String,
+    /// The Carmine's projector shadows on or off in every trial (as `run
+    /// --shadows`). Rows are paired with `compare` as the same trials
+    /// whatever the setting, like `--planner`'s.
+    #[arg(long, default_value = "off")]
+    pub shadows: String,
     /// Fastest configuration, for smoke tests: qvga camera, a 5 mm map, a
     /// smaller grasp planner (fewer candidates and annealing steps), at most
     /// 3 views in phase 1 and 2 per safety phase. Not the method's settings:
@@ -510,6 +515,7 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         "qvga" => CameraMode::Qvga,
         other => bail!("--camera wants vga or qvga, got {other:?}"),
     };
+    base.shadows = crate::cmd::run::parse_on_off("shadows", &a.shadows)?;
     if a.quick {
         make_quick(&mut base);
     }

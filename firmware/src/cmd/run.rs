@@ -37,6 +37,10 @@ pub struct RunArgs {
     /// Camera noise on or off.
     #[arg(long, default_value = "on")]
     pub noise: String,
+    /// The Carmine's projector shadows (no depth where the pattern projector,
+    /// 7.5 cm beside the camera, does not see the surface) on or off.
+    #[arg(long, default_value = "off")]
+    pub shadows: String,
     /// Keep the scene's object pose (no per-trial jitter).
     #[arg(long)]
     pub no_jitter: bool,
@@ -66,6 +70,7 @@ impl Default for RunArgs {
             beta: None,
             grasp_type: "all".into(),
             noise: "on".into(),
+            shadows: "off".into(),
             no_jitter: false,
             planner: None,
             threads: None,
@@ -163,6 +168,7 @@ pub fn setup_from(args: &RunArgs) -> anyhow::Result<TrialSetup> {
     cfg.validate().map_err(|e| anyhow!("{e}"))?;
     setup.controller = cfg;
     setup.noise = parse_on_off("noise", &args.noise)?;
+    setup.shadows = parse_on_off("shadows", &args.shadows)?;
     if args.no_jitter {
         setup.jitter = None;
     }
@@ -360,6 +366,28 @@ mod tests {
         ] {
             assert_eq!(parse_strategy(s.name(), None).unwrap(), s);
         }
+    }
+
+    #[test]
+    fn shadows_reach_the_trials_camera_only_when_asked_for() {
+        use gazegrasp_sim::camera::CARMINE_PROJECTOR_BASELINE_M;
+        let setup = |s: &str| {
+            super::setup_from(&super::RunArgs {
+                shadows: s.into(),
+                ..Default::default()
+            })
+        };
+        let off = setup("off").unwrap();
+        assert!(!off.shadows);
+        assert_eq!(off.camera_config().projector_baseline_m, 0.0);
+        let on = setup("on").unwrap();
+        assert!(on.shadows);
+        assert_eq!(
+            on.camera_config().projector_baseline_m,
+            CARMINE_PROJECTOR_BASELINE_M
+        );
+        let err = setup("maybe").unwrap_err().to_string();
+        assert!(err.contains("shadows"), "{err}");
     }
 
     #[test]

@@ -76,6 +76,9 @@ pub struct CaptureMeta {
     pub noise: bool,
     /// Object pose jitter on.
     pub jitter: bool,
+    /// The simulated camera's projector shadows on (written only when on,
+    /// so captures recorded before the option read as off).
+    pub shadows: bool,
 }
 
 /// One recorded frame.
@@ -196,6 +199,10 @@ impl Capture {
             on_off(m.jitter),
             format_name(self.format)
         ));
+        if m.shadows {
+            // After `format`, where a reader that predates it fails loudly.
+            h.push_str("shadows on\n");
+        }
         for f in &self.frames {
             h.push_str(&format!(
                 "frame view={} offset={} len={} pose={}\n",
@@ -238,15 +245,8 @@ impl Capture {
         if it.next() != Some(MAGIC) {
             bail!("not a gazegrasp capture (first line is not {MAGIC:?})");
         }
-        let mut field = |key: &str| -> anyhow::Result<String> {
-            let line = it
-                .next()
-                .ok_or_else(|| anyhow!("capture header ends before `{key}`"))?;
-            line.strip_prefix(key)
-                .and_then(|r| r.strip_prefix(' '))
-                .map(str::to_string)
-                .ok_or_else(|| anyhow!("capture header: expected `{key} …`, got {line:?}"))
-        };
+        let mut it = it.peekable();
+        let mut field = |key: &str| header_field(&mut it, key);
         let scene = field("scene")?;
         let seed = field("seed")?.parse().context("capture seed")?;
         let strategy = field("strategy")?;
@@ -255,6 +255,12 @@ impl Capture {
         let fname = field("format")?;
         let format =
             format_from_name(&fname).ok_or_else(|| anyhow!("unknown depth format {fname:?}"))?;
+        let shadows = match it.peek() {
+            Some(l) if l.starts_with("shadows ") => {
+                parse_on_off(&header_field(&mut it, "shadows")?).context("capture shadows")?
+            }
+            _ => false,
+        };
         let mut frames = Vec::new();
         let mut calib_text = String::new();
         let mut in_calib = false;
@@ -279,6 +285,7 @@ impl Capture {
                 strategy,
                 noise,
                 jitter,
+                shadows,
             },
             calibration,
             format,
@@ -286,6 +293,17 @@ impl Capture {
             stream,
         })
     }
+}
+
+/// The value of the next header line, which must be `key value`.
+fn header_field<'a>(it: &mut impl Iterator<Item = &'a str>, key: &str) -> anyhow::Result<String> {
+    let line = it
+        .next()
+        .ok_or_else(|| anyhow!("capture header ends before `{key}`"))?;
+    line.strip_prefix(key)
+        .and_then(|r| r.strip_prefix(' '))
+        .map(str::to_string)
+        .ok_or_else(|| anyhow!("capture header: expected `{key} …`, got {line:?}"))
 }
 
 fn parse_frame(rest: &str, stream_len: usize) -> anyhow::Result<FrameEntry> {
@@ -421,6 +439,7 @@ mod tests {
             strategy: "nbv".into(),
             noise: true,
             jitter: false,
+            shadows: false,
         }
     }
 
@@ -484,5 +503,34 @@ mod tests {
             assert!(Capture::parse(&with(b)).is_err(), "case {i} accepted");
         }
         assert!(Capture::parse(&with(good)).is_ok());
+    }
+
+    #[test]
+    fn projector_shadows_are_in_the_header_only_when_on() {
+        let views = ViewSet::standard();
+        let n = small_calibration().intrinsics.pixel_count();
+        let capture = |shadows: bool| {
+            let m = CaptureMeta { shadows, ..meta() };
+            let mut rec = CaptureRecorder::new(m, small_calibration(), views.clone()).unwrap();
+            rec.record(views.head(), &mut vec![6000; n]).unwrap();
+            rec.finish()
+        };
+        let (off, on) = (capture(false), capture(true));
+        let header = |c: &Capture| {
+            let b = c.to_bytes();
+            let end = b.windows(5).position(|w| w == b"\nend\n").unwrap();
+            String::from_utf8(b[..end].to_vec()).unwrap()
+        };
+        // Off, the header is the one captures had before the option.
+        assert!(!header(&off).contains("shadows"));
+        assert!(header(&on).contains("\nformat ps-compressed\nshadows on\n"));
+        for c in [&off, &on] {
+            assert_eq!(&Capture::parse(&c.to_bytes()).unwrap(), c);
+        }
+        let b = on.to_bytes();
+        let h = header(&on);
+        let with = |head: &str| [head.as_bytes(), &b[h.len()..]].concat();
+        assert!(Capture::parse(&with(&h)).is_ok());
+        assert!(Capture::parse(&with(&h.replacen("shadows on", "shadows maybe", 1))).is_err());
     }
 }

@@ -356,6 +356,7 @@ pub fn record_trial(
         strategy: setup.controller.strategy.name().to_string(),
         noise: setup.noise,
         jitter: setup.jitter.is_some(),
+        shadows: setup.shadows,
     };
     let recorder = CaptureRecorder::new(
         meta,
@@ -382,6 +383,7 @@ pub fn check_capture(capture: &Capture, setup: &TrialSetup) -> anyhow::Result<()
         setup.controller.strategy.name(),
         setup.noise,
         setup.jitter.is_some(),
+        setup.shadows,
     );
     let got = (
         m.scene.as_str(),
@@ -389,22 +391,25 @@ pub fn check_capture(capture: &Capture, setup: &TrialSetup) -> anyhow::Result<()
         m.strategy.as_str(),
         m.noise,
         m.jitter,
+        m.shadows,
     );
     if want != got {
         return Err(anyhow!(
-            "the capture was recorded for scene {}, seed {}, strategy {}, noise {}, jitter {}; \
-             this trial is scene {}, seed {}, strategy {}, noise {}, jitter {} \
-             (the replay holds only the views that trial visited)",
+            "the capture was recorded for scene {}, seed {}, strategy {}, noise {}, jitter {}, \
+             shadows {}; this trial is scene {}, seed {}, strategy {}, noise {}, jitter {}, \
+             shadows {} (the replay holds only the views that trial visited)",
             got.0,
             got.1,
             got.2,
             got.3,
             got.4,
+            got.5,
             want.0,
             want.1,
             want.2,
             want.3,
-            want.4
+            want.4,
+            want.5
         ));
     }
     Ok(())
