@@ -283,3 +283,20 @@ fn replay_camera_serves_the_frame_recorded_at_the_current_view() {
     assert_eq!(cam.stats().missing, 1);
     assert_eq!(cam.poll_capture(&mut buf).unwrap(), None);
 }
+
+#[test]
+fn a_capture_replays_only_for_the_camera_settings_it_was_recorded_with() {
+    use gazegrasp_firmware::hw::check_capture;
+    let (_, cap) = committed();
+    assert!(check_capture(&cap, &setup()).is_ok());
+    let mut shadows = setup();
+    shadows.shadows = true;
+    let e = check_capture(&cap, &shadows).unwrap_err().to_string();
+    assert!(
+        e.contains("shadows false") && e.contains("shadows true"),
+        "{e}"
+    );
+    let mut noise = setup();
+    noise.noise = false;
+    assert!(check_capture(&cap, &noise).is_err());
+}

@@ -92,7 +92,8 @@ pub struct CarmineConfig {
     /// The noise model.
     pub noise: NoiseModel,
     /// Distance from the IR camera to the pattern projector along the
-    /// camera's +x axis, metres (0 = no projector shadows). A structured-light
+    /// camera's +x axis, metres (0 = no projector shadows; negative puts the
+    /// projector on the −x side). A structured-light
     /// camera measures only surfaces both its camera and its projector see:
     /// a point the projector's ray meets something before is in shadow and
     /// gives no depth (Kinect-class frames' occlusion shadows beside
@@ -153,7 +154,7 @@ pub enum RenderError {
     Camera(CameraError),
     /// The camera pose has a NaN or infinite component.
     NonFinitePose,
-    /// Range or incidence limits are not finite, or min ≥ max.
+    /// Range, incidence or projector limits are not finite, or min ≥ max.
     BadLimits,
 }
 
@@ -162,7 +163,9 @@ impl core::fmt::Display for RenderError {
         match self {
             RenderError::Camera(e) => write!(f, "camera: {e}"),
             RenderError::NonFinitePose => f.write_str("camera pose is not finite"),
-            RenderError::BadLimits => f.write_str("camera range or incidence limits are invalid"),
+            RenderError::BadLimits => {
+                f.write_str("camera range, incidence or projector limits are invalid")
+            }
         }
     }
 }
@@ -263,6 +266,20 @@ impl RenderedFrame {
     }
 }
 
+/// What one pixel's ray meets.
+struct Sample {
+    /// Depth along the optical axis, metres.
+    z: f32,
+    /// Incidence angle, radians.
+    theta: f32,
+    /// The surface's label.
+    label: u16,
+    /// The surface point, world frame.
+    point: Point3,
+    /// The surface normal, turned toward the camera.
+    normal: Vec3,
+}
+
 /// A Carmine ready to render: its configuration plus the table of undistorted
 /// pixel rays, computed once with [`Intrinsics::ray`] at every pixel centre.
 /// Rays at fractional pixel positions (lateral noise) are interpolated
@@ -282,7 +299,8 @@ impl Carmine {
             && config.max_range_m.is_finite()
             && config.min_range_m < config.max_range_m
             && config.max_incidence_rad.is_finite()
-            && config.noise.quant_coeff.is_finite();
+            && config.noise.quant_coeff.is_finite()
+            && config.projector_baseline_m.is_finite();
         if !limits_ok {
             return Err(RenderError::BadLimits);
         }
@@ -320,7 +338,8 @@ impl Carmine {
     }
 
     /// Depth along the optical axis, incidence angle and label of the surface
-    /// seen through pixel position `(u, v)`.
+    /// seen through pixel position `(u, v)`, with the surface point and its
+    /// normal turned toward the camera.
     fn measure(
         &self,
         scene: &Scene,
@@ -328,7 +347,7 @@ impl Carmine {
         origin: &Point3,
         u: f32,
         v: f32,
-    ) -> Option<(f32, f32, u16)> {
+    ) -> Option<Sample> {
         let r = self.ray(u, v);
         let len = r.norm();
         if !(len > 0.0) || !len.is_finite() {
@@ -338,21 +357,35 @@ impl Carmine {
         // Cast somewhat beyond max range so noise can bring a far point back in.
         let max_t = (self.config.max_range_m * 1.1 + 0.05) * len;
         let hit = scene.cast_ray(origin, &dir, max_t)?;
+        let along = hit.normal.dot(&dir);
+        let cos = along.abs().min(1.0);
+        Some(Sample {
+            z: hit.t / len,
+            theta: acos_unit(cos),
+            label: hit.label,
+            point: origin + dir * hit.t,
+            normal: if along > 0.0 { -hit.normal } else { hit.normal },
+        })
+    }
+
+    /// Whether the projector, `projector_baseline_m` along the camera's +x
+    /// axis, lights the sample's surface point: the surface faces it and its
+    /// ray meets nothing up to [`SHADOW_TOLERANCE_M`] short of the point.
+    fn lit(&self, scene: &Scene, pose: &Pose, origin: &Point3, s: &Sample) -> bool {
         let b = self.config.projector_baseline_m;
-        if b > 0.0 {
-            let projector = origin + pose.rotation * Vec3::new(b, 0.0, 0.0);
-            let to = (origin + dir * hit.t) - projector;
-            let dist = to.norm();
-            if dist > SHADOW_TOLERANCE_M
-                && scene
-                    .cast_ray(&projector, &(to / dist), dist - SHADOW_TOLERANCE_M)
-                    .is_some()
-            {
-                return None;
-            }
+        if b == 0.0 {
+            return true;
         }
-        let cos = hit.normal.dot(&dir).abs().min(1.0);
-        Some((hit.t / len, acos_unit(cos), hit.label))
+        let projector = origin + pose.rotation * Vec3::new(b, 0.0, 0.0);
+        let to = s.point - projector;
+        let dist = to.norm();
+        if !(dist > SHADOW_TOLERANCE_M) || s.normal.dot(&to) >= 0.0 {
+            // The projector behind the surface (or at it) lights nothing.
+            return false;
+        }
+        scene
+            .cast_ray(&projector, &(to / dist), dist - SHADOW_TOLERANCE_M)
+            .is_none()
     }
 
     /// Renders one frame of `scene` from `world_from_camera`. The noise of
@@ -388,7 +421,7 @@ impl Carmine {
                     let uf = col as f32;
                     let mut m = self.measure(scene, world_from_camera, &origin, uf, vf);
                     if noise.lateral {
-                        let theta = m.map_or(0.0, |x| x.1);
+                        let theta = m.map_or(0.0, |x| x.theta);
                         let s = lateral_sigma_px(theta) * lateral_scale;
                         let (du, dv) = normal_pair(&mut rng);
                         m = self.measure(
@@ -399,10 +432,13 @@ impl Carmine {
                             vf + dv * s,
                         );
                     }
-                    let Some((mut z, theta, label)) = m else {
+                    let Some(sample) = m else {
                         continue;
                     };
-                    if theta > cfg.max_incidence_rad {
+                    let (mut z, theta, label) = (sample.z, sample.theta, sample.label);
+                    if theta > cfg.max_incidence_rad
+                        || !self.lit(scene, world_from_camera, &origin, &sample)
+                    {
                         continue;
                     }
                     if noise.axial {

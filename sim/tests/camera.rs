@@ -298,86 +298,119 @@ fn every_builtin_is_visible_from_head_and_most_views() {
     assert_eq!(names, 14);
 }
 
-/// A 0.1 m cube whose top is 0.6 m in front of the camera, standing on a
-/// plane 0.7 m away (camera at the origin looking along +z, the plane facing it).
-fn cube_on_plane() -> Scene {
+/// A 0.1 m cube whose top is 0.6 m in front of a camera at `camera`,
+/// standing on a plane 0.7 m away (in the camera's frame: the camera looks
+/// along +z, the plane faces it).
+fn cube_on_plane(camera: &Pose) -> Scene {
     let mut s = Scene::new("cube on plane");
     s.table = None;
     let plane = gazegrasp_sim::mesh::cuboid(Vec3::new(-1.0, -1.0, 0.7), Vec3::new(1.0, 1.0, 0.72));
     let cube =
         gazegrasp_sim::mesh::cuboid(Vec3::new(-0.05, -0.05, 0.6), Vec3::new(0.05, 0.05, 0.7));
-    s.add(SceneObject::from_mesh("plane", &plane, Pose::identity(), 1.0).unwrap());
-    s.add(SceneObject::from_mesh("cube", &cube, Pose::identity(), 1.0).unwrap());
+    s.add(SceneObject::from_mesh("plane", &plane, *camera, 1.0).unwrap());
+    s.add(SceneObject::from_mesh("cube", &cube, *camera, 1.0).unwrap());
     s
 }
 
 #[test]
 fn the_projector_shadows_the_plane_beside_the_cube_on_the_side_away_from_it() {
-    let s = cube_on_plane();
-    let cfg = CarmineConfig::vga().noise_free();
-    let lit = render(&s, &cfg, &Pose::identity(), 1, 0, false).unwrap();
-    let shadowed = render(
-        &s,
-        &CarmineConfig {
-            projector_baseline_m: 0.075,
-            ..cfg
-        },
-        &Pose::identity(),
-        1,
-        0,
-        false,
-    )
-    .unwrap();
-    let k = cfg.intrinsics;
-    // The projector at x = 0.075 m sees past the cube's −x top edge (x −0.05
-    // at z 0.6) onto the plane from x = 0.075 − 0.125 · 0.7/0.6 ≈ −0.0708 m
-    // outward; the camera sees the plane from −0.05 · 0.7/0.6 ≈ −0.0583 m
-    // outward. Between the two the plane is seen but not lit. On the +x side
-    // the projector sees all the camera sees.
-    let (mut near_side, mut far_side, mut elsewhere) = ([0usize; 2], [0usize; 2], 0usize);
-    for v in 0..k.height as usize {
-        for u in 0..k.width as usize {
-            let r = k.ray(u as f32, v as f32);
-            let Some(hit) = s.cast_ray(&Point3::origin(), &r.normalize(), 5.0) else {
-                continue;
-            };
-            let p = r.normalize() * hit.t;
-            let i = v * k.width as usize + u;
-            let (a, b) = (lit.depth[i] != 0, shadowed.depth[i] != 0);
-            if (p.z - 0.7).abs() < 1e-3 && p.y.abs() < 0.04 {
-                if (-0.069..-0.060).contains(&p.x) {
-                    near_side[0] += a as usize;
-                    near_side[1] += b as usize;
+    // At the origin, and moved and turned (rolled half a turn about its
+    // optical axis, so its +x, where the projector is, points along world −x).
+    let moved = Pose::from_parts(
+        Vec3::new(0.3, -0.2, 0.1).into(),
+        nalgebra::UnitQuaternion::from_euler_angles(0.2, -0.1, core::f32::consts::PI),
+    );
+    for camera in [Pose::identity(), moved] {
+        let s = cube_on_plane(&camera);
+        let cfg = CarmineConfig::vga().noise_free();
+        let lit = render(&s, &cfg, &camera, 1, 0, false).unwrap();
+        let shadowed = render(&s, &cfg.with_projector_shadows(), &camera, 1, 0, false).unwrap();
+        let k = cfg.intrinsics;
+        // In the camera's frame: the projector at x = 0.075 m sees past the
+        // cube's −x top edge (x −0.05 at z 0.6) onto the plane from
+        // x = 0.075 − 0.125 · 0.7/0.6 ≈ −0.0708 m outward; the camera sees the
+        // plane from −0.05 · 0.7/0.6 ≈ −0.0583 m outward. Between the two the
+        // plane is seen but not lit. On the +x side the projector sees all
+        // the camera sees.
+        let (mut near_side, mut far_side, mut elsewhere) = ([0usize; 2], [0usize; 2], 0usize);
+        let o = Point3::from(camera.translation.vector);
+        for v in 0..k.height as usize {
+            for u in 0..k.width as usize {
+                let r = k.ray(u as f32, v as f32).normalize();
+                let Some(hit) = s.cast_ray(&o, &(camera.rotation * r), 5.0) else {
                     continue;
+                };
+                let p = r * hit.t;
+                let i = v * k.width as usize + u;
+                let (a, b) = (lit.depth[i] != 0, shadowed.depth[i] != 0);
+                let on_plane = (p.z - 0.7).abs() < 1e-3;
+                if on_plane && p.y.abs() < 0.04 {
+                    if (-0.069..-0.060).contains(&p.x) {
+                        near_side[0] += a as usize;
+                        near_side[1] += b as usize;
+                        continue;
+                    }
+                    if (0.060..0.069).contains(&p.x) {
+                        far_side[0] += a as usize;
+                        far_side[1] += b as usize;
+                        continue;
+                    }
                 }
-                if (0.060..0.069).contains(&p.x) {
-                    far_side[0] += a as usize;
-                    far_side[1] += b as usize;
-                    continue;
+                // Nowhere else does the projector's shadow fall (its edges
+                // and the strip's ends are left out above).
+                if a && !b && !(on_plane && (-0.072..-0.057).contains(&p.x)) {
+                    elsewhere += 1;
                 }
-            }
-            // Nowhere else does the projector's shadow fall (its far edge
-            // and the strip's ends are left out above).
-            if a && !b && !((p.z - 0.7).abs() < 1e-3 && (-0.072..-0.057).contains(&p.x)) {
-                elsewhere += 1;
             }
         }
+        assert!(
+            near_side[0] > 200,
+            "the strip is seen without shadows: {near_side:?}"
+        );
+        assert_eq!(near_side[1], 0, "the strip beside the cube is in shadow");
+        assert!(
+            far_side[0] > 200 && far_side[1] == far_side[0],
+            "{far_side:?}"
+        );
+        assert_eq!(elsewhere, 0);
+        // Nothing is returned with shadows that was not returned without.
+        assert!(
+            lit.depth
+                .iter()
+                .zip(&shadowed.depth)
+                .all(|(a, b)| *b == 0 || a == b)
+        );
     }
+}
+
+#[test]
+fn a_surface_facing_away_from_the_projector_is_dark() {
+    // A plane through (0, 0, 0.8) tilted 80° about the camera's y axis: the
+    // camera sees it at about 80° incidence (under an 85° limit). It crosses
+    // z = 0 at x ≈ −0.14 m, so a projector 0.3 m along −x sees its back —
+    // its own ray meets the plane only at the point itself, so only the
+    // facing test can darken it — and one 0.3 m along +x lights it.
+    let s = tilted_plane(0.8, -80f32.to_radians());
+    let mut cfg = CarmineConfig::vga().noise_free();
+    cfg.max_incidence_rad = 85f32.to_radians();
+    let count = |b: f32| {
+        let c = CarmineConfig {
+            projector_baseline_m: b,
+            ..cfg
+        };
+        let f = render(&s, &c, &Pose::identity(), 1, 0, false).unwrap();
+        f.depth.iter().filter(|d| **d != 0).count()
+    };
+    let (none, plus, minus) = (count(0.0), count(0.3), count(-0.3));
+    assert!(none > 10_000, "{none}");
+    assert_eq!(minus, 0, "seen from behind by the projector");
+    assert!(plus > none / 2, "{plus} of {none}");
+    // A baseline that is not a number is refused.
     assert!(
-        near_side[0] > 200,
-        "the strip is seen without shadows: {near_side:?}"
-    );
-    assert_eq!(near_side[1], 0, "the strip beside the cube is in shadow");
-    assert!(
-        far_side[0] > 200 && far_side[1] == far_side[0],
-        "{far_side:?}"
-    );
-    assert_eq!(elsewhere, 0);
-    // Nothing is returned with shadows that was not returned without.
-    assert!(
-        lit.depth
-            .iter()
-            .zip(&shadowed.depth)
-            .all(|(a, b)| *b == 0 || a == b)
+        Carmine::new(CarmineConfig {
+            projector_baseline_m: f32::NAN,
+            ..cfg
+        })
+        .is_err()
     );
 }

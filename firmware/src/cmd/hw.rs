@@ -49,7 +49,8 @@ pub struct HwRunArgs {
     /// The hand driver's feedback watchdog, ms of the trial's clock.
     #[arg(long, default_value_t = 50)]
     pub watchdog_ms: u64,
-    /// The trial (must match the capture's scene, seed and strategy).
+    /// The trial (must match the capture's scene, seed, strategy, noise,
+    /// jitter and shadows).
     #[command(flatten)]
     pub trial: RunArgs,
 }
