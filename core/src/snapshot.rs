@@ -71,7 +71,7 @@ impl core::fmt::Display for SnapshotError {
             SnapshotError::Checksum => f.write_str("snapshot checksum mismatch (corrupted)"),
             SnapshotError::Malformed => f.write_str("snapshot payload malformed"),
             SnapshotError::Mismatch => {
-                f.write_str("snapshot does not fit this controller (capacities or scene)")
+                f.write_str("snapshot does not fit this controller (capacities, scene or setup)")
             }
             SnapshotError::Unsupported => f.write_str("backend cannot be checkpointed"),
             SnapshotError::TrailingBytes => f.write_str("snapshot has trailing bytes"),

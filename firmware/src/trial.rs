@@ -835,9 +835,37 @@ pub struct Trial<'s, 'd, D: Devices> {
     wall: WallInstant,
     /// Faults are planned (such trials cannot be checkpointed).
     faulty: bool,
+    /// [`TrialSetup::rig_id`] of the setup the trial was built from.
+    rig_id: u64,
 }
 
 impl TrialSetup {
+    /// A fingerprint of what shapes a trial's rig and backend beyond its
+    /// scene name and seed: the jitter, the camera (image size, noise,
+    /// shadows), the backend's and the planner's configurations, the
+    /// capacities and the time limit (not the controller's configuration,
+    /// which a checkpoint carries itself, nor the planner's thread count,
+    /// which changes no trace). FNV-1a over their `Debug` text, which is
+    /// the same on every build of this code.
+    pub fn rig_id(&self) -> u64 {
+        let text = format!(
+            "{:?}",
+            (
+                &self.jitter,
+                &self.camera,
+                self.noise,
+                self.shadows,
+                &self.active,
+                &self.planner,
+                &self.capacities,
+                self.max_sim_time,
+            )
+        );
+        text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
+            (h ^ b as u64).wrapping_mul(0x0000_0100_0000_01b3)
+        })
+    }
+
     /// The camera model of the trial (image size, noise and projector
     /// shadows on or off).
     pub fn camera_config(&self) -> CarmineConfig {
@@ -932,6 +960,7 @@ impl<'s, 'd, D: Devices> Trial<'s, 'd, D> {
             sim_time: None,
             wall,
             faulty,
+            rig_id: setup.rig_id(),
         })
     }
 
@@ -1132,7 +1161,9 @@ impl<O: TrialObserver> Trial<'_, '_, SimDevices<'_, O>> {
     /// the framed, checksummed format of [`gazegrasp_core::snapshot`]. Taken
     /// where [`Trial::advance`] stops (no device busy); resuming it with
     /// [`Trial::resume`] on a trial of the same scene and seed continues
-    /// with the same trace as the uninterrupted run.
+    /// with the same trace as the uninterrupted run; one of another setup
+    /// ([`TrialSetup::rig_id`]: camera noise or shadows, jitter, planner, …)
+    /// is refused.
     pub fn checkpoint(&self) -> anyhow::Result<Vec<u8>> {
         if self.faulty {
             return Err(anyhow!(
@@ -1159,6 +1190,7 @@ impl<O: TrialObserver> Trial<'_, '_, SimDevices<'_, O>> {
             pose,
             rendered,
             delivered,
+            self.rig_id,
         );
         w.put(&rig)
             .and_then(|()| c.save_into(&mut w))
@@ -1169,7 +1201,7 @@ impl<O: TrialObserver> Trial<'_, '_, SimDevices<'_, O>> {
     }
 
     /// Resumes from a checkpoint of [`Trial::checkpoint`]. It must be of
-    /// this trial's scene and seed. A corrupted, truncated or foreign
+    /// this trial's scene, seed and [`TrialSetup::rig_id`]. A corrupted, truncated or foreign
     /// checkpoint is refused with the reason, and the trial starts fresh
     /// from its beginning (the same seed).
     pub fn resume(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
@@ -1182,12 +1214,16 @@ impl<O: TrialObserver> Trial<'_, '_, SimDevices<'_, O>> {
 
     fn try_resume(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
         let mut r = Reader::open(bytes)?;
-        type Rig<'a> = (u32, &'a str, u64, bool, bool, Instant, Pose, u64, u32);
-        let (tag, scene, seed, half, ended, now, pose, rendered, delivered): Rig<'_> = r.take()?;
+        type Rig<'a> = (u32, &'a str, u64, bool, bool, Instant, Pose, u64, u32, u64);
+        let (tag, scene, seed, half, ended, now, pose, rendered, delivered, rig_id): Rig<'_> =
+            r.take()?;
         if tag != SECTION_RIG {
             return Err(SnapshotError::Malformed);
         }
-        if scene != self.scene.name || seed != self.runner.controller().seed() {
+        if scene != self.scene.name
+            || seed != self.runner.controller().seed()
+            || rig_id != self.rig_id
+        {
             return Err(SnapshotError::Mismatch);
         }
         if !pose_is_finite(&pose) {

@@ -131,6 +131,30 @@ fn damaged_checkpoints_are_refused_and_the_trial_starts_fresh() {
     assert_eq!(t.resume(&cp2), Err(SnapshotError::Mismatch));
     fresh_start(&mut t);
 
+    // Nor does one of the same scene and seed taken with another camera
+    // (its frames would not be this trial's) or another planner.
+    let tweaks: [fn(&mut TrialSetup); 3] = [
+        |s| s.noise = false,
+        |s| s.shadows = true,
+        |s| s.planner.stage2_steps += 1,
+    ];
+    for tweak in tweaks {
+        let mut other = setup.clone();
+        tweak(&mut other);
+        assert_ne!(other.rig_id(), setup.rig_id());
+        let mut store3 = HostStorage::new(&other.capacities, other.pixels());
+        let mut dev3 = SimDevices::new(FaultPlan::none(), &obs);
+        let t3 = Trial::new(&other, &models, &mut store3, &mut dev3).unwrap();
+        let cp3 = t3.checkpoint().unwrap();
+        drop(t3);
+        assert_eq!(t.resume(&cp3), Err(SnapshotError::Mismatch));
+        fresh_start(&mut t);
+    }
+    // The planner's thread count changes no trace, and no fingerprint.
+    let mut threads = setup.clone();
+    threads.threads = 2;
+    assert_eq!(threads.rig_id(), setup.rig_id());
+
     // And the good one still resumes.
     t.resume(&cp).unwrap();
     assert!(!t.controller().state().visited.is_empty());
