@@ -121,13 +121,16 @@ fn damaged_checkpoints_are_refused_and_the_trial_starts_fresh() {
     );
     fresh_start(&mut t);
 
+    // A fresh checkpoint of another setup's trial.
+    let checkpoint_of = |other: &TrialSetup| {
+        let mut store = HostStorage::new(&other.capacities, other.pixels());
+        let mut dev = SimDevices::new(FaultPlan::none(), &obs);
+        let t = Trial::new(other, &models, &mut store, &mut dev).unwrap();
+        t.checkpoint().unwrap()
+    };
+
     // A checkpoint of another seed does not fit this trial.
-    let other = TrialSetup::new(builtin_scene("coke").unwrap(), 4);
-    let mut store2 = HostStorage::new(&other.capacities, other.pixels());
-    let mut dev2 = SimDevices::new(FaultPlan::none(), &obs);
-    let t2 = Trial::new(&other, &models, &mut store2, &mut dev2).unwrap();
-    let cp2 = t2.checkpoint().unwrap();
-    drop(t2);
+    let cp2 = checkpoint_of(&TrialSetup::new(builtin_scene("coke").unwrap(), 4));
     assert_eq!(t.resume(&cp2), Err(SnapshotError::Mismatch));
     fresh_start(&mut t);
 
@@ -142,12 +145,10 @@ fn damaged_checkpoints_are_refused_and_the_trial_starts_fresh() {
         let mut other = setup.clone();
         tweak(&mut other);
         assert_ne!(other.rig_id(), setup.rig_id());
-        let mut store3 = HostStorage::new(&other.capacities, other.pixels());
-        let mut dev3 = SimDevices::new(FaultPlan::none(), &obs);
-        let t3 = Trial::new(&other, &models, &mut store3, &mut dev3).unwrap();
-        let cp3 = t3.checkpoint().unwrap();
-        drop(t3);
-        assert_eq!(t.resume(&cp3), Err(SnapshotError::Mismatch));
+        assert_eq!(
+            t.resume(&checkpoint_of(&other)),
+            Err(SnapshotError::Mismatch)
+        );
         fresh_start(&mut t);
     }
     // The planner's thread count changes no trace, and no fingerprint.
