@@ -16,7 +16,12 @@
 //!   quantised uniformly in 1/z, with step `c` in 1/m: a depth step of
 //!   Δz ≈ c·z² (c = 2.9·10⁻³, i.e. 2.9 mm at 1 m; [`quantise_depth`]);
 //! - **dropouts**: no return beyond the maximum incidence angle (75° by
-//!   default) or outside the range 0.35–1.4 m.
+//!   default) or outside the range 0.35–1.4 m;
+//! - **projector shadows** (optional, off by default:
+//!   [`CarmineConfig::with_projector_shadows`]): no return where the pattern
+//!   projector, 7.5 cm along the camera's +x axis, does not see the surface
+//!   point — the strip of table beside an object on the side away from the
+//!   projector, and surfaces facing away from it.
 //!
 //! The result is the core's depth format (`u16`, 100 µm, 0 = no return) plus an
 //! optional per-pixel ground-truth label buffer ([`crate::scene`] labels; 0

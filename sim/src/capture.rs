@@ -74,14 +74,24 @@ pub fn capture_view(
     seed: u64,
     noise: bool,
 ) -> Result<RenderedFrame, CaptureError> {
-    let xi = ViewSet::standard();
-    let pose = *xi.get(view).map_err(CaptureError::View)?;
     let cfg = if noise {
         CarmineConfig::vga()
     } else {
         CarmineConfig::vga().noise_free()
     };
-    Carmine::new(cfg)
+    capture_view_with(scene, view, seed, &cfg)
+}
+
+/// [`capture_view`] with the camera `cfg` (e.g. with projector shadows).
+pub fn capture_view_with(
+    scene: &Scene,
+    view: usize,
+    seed: u64,
+    cfg: &CarmineConfig,
+) -> Result<RenderedFrame, CaptureError> {
+    let xi = ViewSet::standard();
+    let pose = *xi.get(view).map_err(CaptureError::View)?;
+    Carmine::new(*cfg)
         .and_then(|c| c.render(scene, &pose, seed, 0, true))
         .map_err(CaptureError::Render)
 }

@@ -49,6 +49,9 @@ pub struct CloudArgs {
     /// Camera noise model.
     #[arg(long, value_enum, default_value_t = Noise::On)]
     pub noise: Noise,
+    /// The projector's shadows (as `run --shadows`).
+    #[arg(long, value_enum, default_value_t = Noise::Off)]
+    pub shadows: Noise,
     /// Voxel steps along a ray that the merge folds a point into an
     /// existing voxel seen from the same side (`ObjectCloud::set_fold`).
     #[arg(long, default_value_t = 0)]
@@ -58,13 +61,25 @@ pub struct CloudArgs {
     pub out: PathBuf,
 }
 
-/// `--noise on|off`.
+/// `--noise on|off` (and `--shadows on|off`).
 #[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Noise {
     /// The full Carmine noise model.
     On,
     /// Exact depth.
     Off,
+}
+
+/// The simulated VGA Carmine with noise and projector shadows on or off.
+pub fn sim_camera(noise: Noise, shadows: Noise) -> CarmineConfig {
+    let cfg = match noise {
+        Noise::On => CarmineConfig::vga(),
+        Noise::Off => CarmineConfig::vga().noise_free(),
+    };
+    match shadows {
+        Noise::On => cfg.with_projector_shadows(),
+        Noise::Off => cfg,
+    }
 }
 
 /// Renders, integrates and writes Γ.
@@ -80,10 +95,7 @@ pub fn run(a: &CloudArgs) -> Result<()> {
         );
     }
     let xi = ViewSet::standard();
-    let cfg = match a.noise {
-        Noise::On => CarmineConfig::vga(),
-        Noise::Off => CarmineConfig::vga().noise_free(),
-    };
+    let cfg = sim_camera(a.noise, a.shadows);
     let cam = Carmine::new(cfg).map_err(|e| anyhow!("{e}"))?;
     let n = cfg.intrinsics.pixel_count();
     // The workspace crop: the table around the scene's objects.
@@ -198,6 +210,7 @@ mod tests {
             views: vec![0, 20],
             seed: 2,
             noise,
+            shadows: Noise::Off,
             fold: 0,
             out: out.to_path_buf(),
         };
@@ -269,6 +282,7 @@ mod tests {
             views: vec![34],
             seed: 0,
             noise: Noise::On,
+            shadows: Noise::Off,
             fold: 0,
             out,
         };

@@ -26,7 +26,7 @@ use gazegrasp_sim::analytic::AnalyticScene;
 use serde::{Deserialize, Serialize};
 
 /// Arguments of `gazegrasp scan`.
-#[derive(clap::Args, Debug)]
+#[derive(clap::Args, Debug, Clone)]
 pub struct ScanArgs {
     /// Output directory (created if missing).
     #[arg(long)]
@@ -48,6 +48,10 @@ pub struct ScanArgs {
     /// Carmine noise model, for simulated scenes (default on).
     #[arg(long, value_enum)]
     pub noise: Option<crate::cmd::cloud::Noise>,
+    /// The projector's shadows, for simulated scenes (as `run --shadows`;
+    /// default off).
+    #[arg(long, value_enum)]
+    pub shadows: Option<crate::cmd::cloud::Noise>,
 }
 
 /// Lens distortion as stored in camera.json.
@@ -312,10 +316,10 @@ pub fn write_ply(path: &Path, origin: &Vec3, pts: &[Vec3]) -> Result<()> {
 pub fn run(a: &ScanArgs) -> Result<()> {
     use crate::cmd::cloud::Noise;
     let (k, pose, depth) = if let Some(scene) = AnalyticScene::by_name(&a.scene) {
-        if a.view.is_some() || a.noise == Some(Noise::On) {
+        if a.view.is_some() || a.noise == Some(Noise::On) || a.shadows == Some(Noise::On) {
             bail!(
-                "scene {:?} is analytic: exact, with one fixed view (--view and --noise on \
-                 apply to simulated scenes)",
+                "scene {:?} is analytic: exact, with one fixed view (--view, --noise on and \
+                 --shadows on apply to simulated scenes)",
                 a.scene
             );
         }
@@ -332,7 +336,10 @@ pub fn run(a: &ScanArgs) -> Result<()> {
             &a.scene,
             a.view.unwrap_or(0),
             a.seed,
-            a.noise != Some(Noise::Off),
+            crate::cmd::cloud::sim_camera(
+                a.noise.unwrap_or(Noise::On),
+                a.shadows.unwrap_or(Noise::Off),
+            ),
         )?
     };
     fs::create_dir_all(&a.out).with_context(|| format!("cannot create {}", a.out.display()))?;

@@ -43,12 +43,12 @@ pub fn run(_a: &ScenesArgs) -> Result<()> {
 
 /// Renders view `view` of Ξ of a simulated scene (a built-in name or a scene
 /// file) for `gazegrasp scan`: the intrinsics, the camera pose and the depth
-/// image (100 µm units). `noise` switches the Carmine noise model.
+/// image (100 µm units), rendered by the simulated camera `camera`.
 pub fn render_sim_scan(
     scene: &str,
     view: usize,
     seed: u64,
-    noise: bool,
+    camera: gazegrasp_sim::camera::CarmineConfig,
 ) -> Result<(
     gazegrasp_core::camera::Intrinsics,
     gazegrasp_core::math::Pose,
@@ -60,29 +60,34 @@ pub fn render_sim_scan(
         CaptureError::UnknownScene(_) => anyhow!("{e}; analytic scenes: {}", SCENES.join(", ")),
         e => anyhow!("{e}"),
     })?;
-    let f =
-        gazegrasp_sim::capture::capture_view(&s, view, seed, noise).map_err(|e| anyhow!("{e}"))?;
+    let f = gazegrasp_sim::capture::capture_view_with(&s, view, seed, &camera)
+        .map_err(|e| anyhow!("{e}"))?;
     Ok((f.intrinsics, f.world_from_camera, f.depth))
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+    use gazegrasp_sim::camera::CarmineConfig;
+
+    fn exact() -> CarmineConfig {
+        CarmineConfig::vga().noise_free()
+    }
 
     #[test]
     fn sim_scan_renders_views_and_rejects_bad_ones() {
-        let (k, pose, depth) = render_sim_scan("coke", 3, 1, false).unwrap();
+        let (k, pose, depth) = render_sim_scan("coke", 3, 1, exact()).unwrap();
         assert_eq!(depth.len(), k.pixel_count());
         assert_eq!(
             pose,
             *gazegrasp_core::views::ViewSet::standard().get(3).unwrap()
         );
         assert!(depth.iter().filter(|&&d| d != 0).count() > 100_000);
-        let e = render_sim_scan("coke", 34, 1, false)
+        let e = render_sim_scan("coke", 34, 1, exact())
             .unwrap_err()
             .to_string();
         assert!(e.contains("view 34"), "{e}");
-        let e = render_sim_scan("teapot", 0, 1, false)
+        let e = render_sim_scan("teapot", 0, 1, exact())
             .unwrap_err()
             .to_string();
         assert!(e.contains("unknown scene"), "{e}");
@@ -99,6 +104,7 @@ mod tests {
             seed: 5,
             view: Some(7),
             noise: Some(Noise::On),
+            shadows: None,
             decimate: 1,
         };
         run(&args).unwrap();
@@ -108,16 +114,43 @@ mod tests {
         let got = frame.world_from_camera;
         assert!((got.translation.vector - want.translation.vector).norm() < 1e-5);
         // The written image is the rendered frame, bit for bit.
-        let (_, _, depth) = render_sim_scan("mug1", 7, 5, true).unwrap();
+        let (_, _, depth) = render_sim_scan("mug1", 7, 5, CarmineConfig::vga()).unwrap();
         assert_eq!(frame.image.data(), &depth[..]);
         // The analytic scene has no views or noise.
         let bad = ScanArgs {
             scene: "box-on-table".into(),
             view: Some(1),
             noise: None,
-            ..args
+            ..args.clone()
         };
         assert!(run(&bad).unwrap_err().to_string().contains("analytic"));
+        let bad = ScanArgs {
+            scene: "box-on-table".into(),
+            view: None,
+            noise: None,
+            shadows: Some(Noise::On),
+            ..args.clone()
+        };
+        assert!(run(&bad).unwrap_err().to_string().contains("--shadows on"));
+        // With the projector's shadows (and no noise, so that the pixels
+        // left draw the same): the exact frame less the shadowed pixels.
+        let shadowed = ScanArgs {
+            noise: Some(Noise::Off),
+            shadows: Some(Noise::On),
+            ..args
+        };
+        run(&shadowed).unwrap();
+        let dir = ScanDir::load(&out).unwrap();
+        let dark = dir.frame().unwrap();
+        let (_, _, lit) = render_sim_scan("mug1", 7, 5, exact()).unwrap();
+        let dark = dark.image.data();
+        let lost = lit
+            .iter()
+            .zip(dark)
+            .filter(|(a, b)| **a != 0 && **b == 0)
+            .count();
+        assert!(lost > 300, "{lost} pixels shadowed");
+        assert!(lit.iter().zip(dark).all(|(a, b)| *b == 0 || a == b));
         let _ = std::fs::remove_dir_all(&out);
     }
 }
