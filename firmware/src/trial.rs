@@ -848,17 +848,33 @@ impl TrialSetup {
     /// which changes no trace). FNV-1a over their `Debug` text, which is
     /// the same on every build of this code.
     pub fn rig_id(&self) -> u64 {
+        // Destructured so that a new field cannot be forgotten here.
+        let TrialSetup {
+            scene: _,
+            seed: _,
+            jitter,
+            controller: _,
+            active,
+            noise,
+            shadows,
+            capacities,
+            max_sim_time,
+            camera,
+            planner,
+            faults: _,
+            threads: _,
+        } = self;
         let text = format!(
             "{:?}",
             (
-                &self.jitter,
-                &self.camera,
-                self.noise,
-                self.shadows,
-                &self.active,
-                &self.planner,
-                &self.capacities,
-                self.max_sim_time,
+                jitter,
+                camera,
+                noise,
+                shadows,
+                active,
+                planner,
+                capacities,
+                max_sim_time
             )
         );
         text.bytes().fold(0xcbf2_9ce4_8422_2325, |h, b| {
