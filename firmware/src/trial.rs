@@ -1217,9 +1217,9 @@ impl<O: TrialObserver> Trial<'_, '_, SimDevices<'_, O>> {
     }
 
     /// Resumes from a checkpoint of [`Trial::checkpoint`]. It must be of
-    /// this trial's scene, seed and [`TrialSetup::rig_id`]. A corrupted, truncated or foreign
-    /// checkpoint is refused with the reason, and the trial starts fresh
-    /// from its beginning (the same seed).
+    /// this trial's scene, seed and [`TrialSetup::rig_id`]. A corrupted,
+    /// truncated or foreign checkpoint is refused with the reason, and the
+    /// trial starts fresh from its beginning (the same seed).
     pub fn resume(&mut self, bytes: &[u8]) -> Result<(), SnapshotError> {
         let res = self.try_resume(bytes);
         if res.is_err() {

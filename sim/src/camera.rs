@@ -98,12 +98,11 @@ pub struct CarmineConfig {
     pub noise: NoiseModel,
     /// Distance from the IR camera to the pattern projector along the
     /// camera's +x axis, metres (0 = no projector shadows; negative puts the
-    /// projector on the −x side). A structured-light
-    /// camera measures only surfaces both its camera and its projector see:
-    /// a point the projector's ray meets something before is in shadow and
-    /// gives no depth (Kinect-class frames' occlusion shadows beside
-    /// objects). Off in [`CarmineConfig::vga`]; see
-    /// [`CarmineConfig::with_projector_shadows`].
+    /// projector on the −x side). A structured-light camera measures only
+    /// surfaces both its camera and its projector see: a point the
+    /// projector's ray meets something before is in shadow and gives no
+    /// depth (Kinect-class frames' occlusion shadows beside objects). Off in
+    /// [`CarmineConfig::vga`]; see [`CarmineConfig::with_projector_shadows`].
     pub projector_baseline_m: f32,
 }
 
