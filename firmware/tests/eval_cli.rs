@@ -245,6 +245,61 @@ fn eval_table_and_summary_agree_with_the_csv() {
     for word in ["rennie", "coke", "nbv", "random"] {
         assert!(svg.contains(word), "success.svg lacks {word}");
     }
+    // settings.json says what the run was made with.
+    let set: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(set["objects"], serde_json::json!(["rennie", "coke"]));
+    assert_eq!(set["strategies"], serde_json::json!(["nbv", "random"]));
+    assert_eq!(set["trials"], 2);
+    assert_eq!(set["seeds"], serde_json::json!([5]));
+    assert_eq!(set["alpha"], serde_json::json!([0.1]));
+    assert_eq!(set["beta"], serde_json::json!([0.01]));
+    // --quick is the decimated camera, and no shadows were asked for.
+    assert_eq!(set["camera"], "qvga");
+    assert_eq!(
+        (&set["quick"], &set["shadows"]),
+        (&true.into(), &false.into())
+    );
+    assert!(set["planner"].is_null());
+    assert_eq!(set["rig_id"].as_str().unwrap().len(), 16);
+}
+
+#[test]
+fn settings_name_the_shadows_and_planner_options_of_the_run() {
+    let d = scratch("settings");
+    let o = eval(
+        &[
+            "--objects",
+            "rennie",
+            "--trials",
+            "1",
+            "--strategies",
+            "nbv",
+            "--quick",
+            "--shadows",
+            "on",
+            "--planner",
+            "com_sigma=0",
+        ],
+        &d,
+    );
+    assert!(o.status.success(), "{}", stderr(&o));
+    let set: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(d.join("settings.json")).unwrap()).unwrap();
+    assert_eq!(set["shadows"], true);
+    assert_eq!(set["planner"], "com_sigma=0");
+    // Another setup, another fingerprint.
+    let base: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(small_one_job().join("settings.json")).unwrap(),
+    )
+    .unwrap();
+    assert_ne!(set["rig_id"], base["rig_id"]);
+    let bad = eval(&["--objects", "rennie", "--quick", "--shadows", "yes"], &d);
+    assert!(
+        !bad.status.success() && stderr(&bad).contains("shadows"),
+        "{}",
+        stderr(&bad)
+    );
 }
 
 #[test]

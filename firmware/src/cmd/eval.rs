@@ -92,7 +92,9 @@ pub struct EvalArgs {
     /// pinch, power, all (pinch then power) or e.g. power,pinch.
     #[arg(long = "type", default_value = "all")]
     pub grasp_type: String,
-    /// Output directory.
+    /// Output directory. DIR/settings.json records what the run was made
+    /// with (objects, trials, strategies, seeds, α, β, camera, noise,
+    /// shadows, quick, planner options, grasp types, the setup's `rig_id`).
     #[arg(long)]
     pub out: PathBuf,
 }
@@ -544,6 +546,34 @@ pub fn run(a: &EvalArgs) -> Result<()> {
         }
     );
     std::fs::create_dir_all(&a.out).with_context(|| format!("creating {}", a.out.display()))?;
+    // What the run was made with, so that its directory says so itself.
+    // f32 thresholds as written (0.1, not 0.10000000149011612).
+    let decimal = |xs: &[f32]| -> Vec<f64> {
+        xs.iter()
+            .map(|x| x.to_string().parse().unwrap_or(f64::from(*x)))
+            .collect()
+    };
+    let settings = serde_json::json!({
+        "objects": names,
+        "trials": a.trials,
+        "strategies": strategies.iter().map(|s| s.name()).collect::<Vec<_>>(),
+        "seeds": seeds,
+        "alpha": decimal(&alphas),
+        "beta": decimal(&betas),
+        "camera": match base.camera {
+            CameraMode::Vga => "vga",
+            CameraMode::Qvga => "qvga",
+        },
+        "noise": base.noise,
+        "shadows": base.shadows,
+        "quick": a.quick,
+        "planner": a.planner,
+        "types": a.grasp_type,
+        "rig_id": format!("{:016x}", base.rig_id()),
+        "version": env!("CARGO_PKG_VERSION"),
+    });
+    let text = serde_json::to_string_pretty(&settings)?;
+    write(&a.out, "settings.json", &(text + "\n"))?;
     let bar = ProgressBar::new(total as u64);
     bar.set_style(
         ProgressStyle::with_template(
