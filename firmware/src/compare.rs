@@ -482,6 +482,105 @@ pub fn comparison_md(c: &Comparison, list: bool) -> String {
     s
 }
 
+/// The `settings.json` keys that say how an evaluation was made, in the
+/// order `eval` writes them. Which objects, trials, strategies and seeds
+/// it ran are left out: the pairing itself reports what only one side has.
+pub const SETTING_KEYS: [&str; 10] = [
+    "alpha", "beta", "camera", "noise", "shadows", "quick", "planner", "types", "rig_id", "version",
+];
+
+/// One setting in which the two sides of a comparison differ.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct SettingDiff {
+    /// Its `settings.json` key.
+    pub key: &'static str,
+    /// The before side's value (values, joined by ` / `, when its files
+    /// disagree; `not recorded` when none has the key).
+    pub before: String,
+    /// The after side's value, likewise.
+    pub after: String,
+}
+
+/// How the two sides' `settings.json` files compare.
+#[derive(Clone, Debug, PartialEq, Eq, Serialize)]
+pub struct SettingsDelta {
+    /// How many settings files the before side has.
+    pub before_files: usize,
+    /// How many settings files the after side has.
+    pub after_files: usize,
+    /// The settings that differ (none when a side has no file).
+    pub differ: Vec<SettingDiff>,
+}
+
+/// A side's value of `key` over its settings files.
+fn side_setting(files: &[serde_json::Value], key: &str) -> String {
+    let mut values: Vec<String> = Vec::new();
+    for f in files {
+        let v = match f.get(key) {
+            None => "not recorded".to_string(),
+            Some(serde_json::Value::Null) => "none".to_string(),
+            Some(serde_json::Value::String(s)) => s.clone(),
+            Some(v) => v.to_string(),
+        };
+        if !values.contains(&v) {
+            values.push(v);
+        }
+    }
+    values.join(" / ")
+}
+
+/// The settings ([`SETTING_KEYS`]) in which the before side's settings
+/// files and the after side's differ. When either side has none (runs
+/// from before `eval` wrote them), nothing is compared.
+pub fn settings_delta(before: &[serde_json::Value], after: &[serde_json::Value]) -> SettingsDelta {
+    let mut differ = Vec::new();
+    if !before.is_empty() && !after.is_empty() {
+        for key in SETTING_KEYS {
+            let (b, a) = (side_setting(before, key), side_setting(after, key));
+            if b != a {
+                differ.push(SettingDiff {
+                    key,
+                    before: b,
+                    after: a,
+                });
+            }
+        }
+    }
+    SettingsDelta {
+        before_files: before.len(),
+        after_files: after.len(),
+        differ,
+    }
+}
+
+/// [`SettingsDelta`] as Markdown: a line when the settings agree or cannot
+/// be compared, a table of the differences otherwise.
+pub fn settings_md(d: &SettingsDelta) -> String {
+    let missing = |side: &str| {
+        format!(
+            "Settings: the {side} side has no settings.json (a run from before `eval` wrote one), \
+             so its settings cannot be compared.\n"
+        )
+    };
+    if d.before_files == 0 {
+        return missing("before");
+    }
+    if d.after_files == 0 {
+        return missing("after");
+    }
+    if d.differ.is_empty() {
+        return "Settings: the same on both sides (settings.json).\n".to_string();
+    }
+    let mut s = String::from(
+        "Settings that differ (settings.json): a row may change for them alone.\n\n\
+         | setting | before | after |\n|---|---|---|\n",
+    );
+    for x in &d.differ {
+        s.push_str(&format!("| {} | {} | {} |\n", x.key, x.before, x.after));
+    }
+    s
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -701,5 +800,59 @@ mod tests {
             .collect::<String>()
             + "mug1,0\n";
         assert!(read_trials_csv(&short).is_err());
+    }
+
+    #[test]
+    fn settings_differences_are_the_recorded_settings_that_changed() {
+        let base = serde_json::json!({
+            "objects": ["mug1"], "trials": 4, "strategies": ["nbv", "random"],
+            "seeds": [1], "alpha": [0.1], "beta": [0.01], "camera": "vga",
+            "noise": true, "shadows": false, "quick": false, "planner": null,
+            "types": "all", "rig_id": "00aa", "version": "0.1.0"
+        });
+        // Other objects or seeds are the pairing's business, not a setting.
+        let mut other_seed = base.clone();
+        other_seed["seeds"] = serde_json::json!([2, 3]);
+        other_seed["objects"] = serde_json::json!(["glass2"]);
+        let d = settings_delta(std::slice::from_ref(&base), &[other_seed.clone()]);
+        assert!(d.differ.is_empty(), "{d:?}");
+        assert!(settings_md(&d).contains("the same on both sides"));
+
+        let mut shadows = base.clone();
+        shadows["shadows"] = serde_json::json!(true);
+        shadows["planner"] = serde_json::json!("com_sigma=0");
+        shadows["rig_id"] = serde_json::json!("00bb");
+        let d = settings_delta(std::slice::from_ref(&base), std::slice::from_ref(&shadows));
+        let keys: Vec<&str> = d.differ.iter().map(|x| x.key).collect();
+        assert_eq!(keys, ["shadows", "planner", "rig_id"]);
+        assert_eq!(
+            (d.differ[1].before.as_str(), d.differ[1].after.as_str()),
+            ("none", "com_sigma=0")
+        );
+        let md = settings_md(&d);
+        assert!(md.contains("| shadows | false | true |"), "{md}");
+
+        // A side whose files disagree shows each value; a key a file lacks
+        // is not recorded.
+        let mut alpha = base.clone();
+        alpha["alpha"] = serde_json::json!([0.9]);
+        let mut old = base.clone();
+        old.as_object_mut().unwrap().remove("shadows");
+        let d = settings_delta(&[base.clone(), other_seed], &[alpha, old]);
+        let alpha_diff = d.differ.iter().find(|x| x.key == "alpha").unwrap();
+        assert_eq!(
+            (alpha_diff.before.as_str(), alpha_diff.after.as_str()),
+            ("[0.1]", "[0.9] / [0.1]")
+        );
+        let sh = d.differ.iter().find(|x| x.key == "shadows").unwrap();
+        assert_eq!(sh.after, "false / not recorded");
+
+        // Nothing to compare with a side that records no settings.
+        let d = settings_delta(&[], std::slice::from_ref(&base));
+        assert!(d.differ.is_empty());
+        assert_eq!((d.before_files, d.after_files), (0, 1));
+        assert!(settings_md(&d).contains("the before side has no settings.json"));
+        let d = settings_delta(std::slice::from_ref(&base), &[]);
+        assert!(settings_md(&d).contains("the after side has no settings.json"));
     }
 }

@@ -9,7 +9,8 @@
 //!   seed `eval` derives from (base seed, object, trial), and random is held
 //!   to nbv's views per phase on the same trial;
 //! - one of them, run again through the binary and paired by `compare`, is
-//!   the same row for row.
+//!   the same row for row, and the reference's `settings.json` names the
+//!   settings that run was made with (the defaults) and the trials it holds.
 //!
 //! After a change that is meant to change trials, regenerate them as
 //! `firmware/eval-reference/README.md` says, and say in the commit why.
@@ -41,6 +42,7 @@ fn gazegrasp(args: &[&OsStr]) -> Output {
 
 #[test]
 fn every_reference_seed_is_whole_and_random_is_held_to_nbvs_views() {
+    let mut objects = std::collections::BTreeSet::new();
     for s in SEEDS {
         let path = reference().join(format!("seed-{s}/trials.csv"));
         let text =
@@ -76,6 +78,7 @@ fn every_reference_seed_is_whole_and_random_is_held_to_nbvs_views() {
             );
         }
         assert_eq!(by_trial.len(), OBJECTS * TRIALS as usize, "seed {s}");
+        objects.extend(by_trial.keys().map(|(o, _)| o.clone()));
         for ((object, trial), m) in &by_trial {
             let (nbv, random) = (m["nbv"], m["random"]);
             assert_eq!(nbv.spec.strategy, EvalStrategy::Nbv);
@@ -87,6 +90,27 @@ fn every_reference_seed_is_whole_and_random_is_held_to_nbvs_views() {
             );
         }
     }
+    // settings.json names the trials the seeds hold.
+    let set = reference_settings();
+    let names: Vec<&str> = objects.iter().map(String::as_str).collect();
+    let listed: Vec<&str> = set["objects"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o.as_str().unwrap())
+        .collect();
+    assert_eq!(listed, names);
+    assert_eq!(set["trials"], TRIALS);
+    assert_eq!(set["strategies"], serde_json::json!(["nbv", "random"]));
+    let seeds: Vec<u64> = SEEDS.collect();
+    assert_eq!(set["seeds"], serde_json::json!(seeds));
+}
+
+/// The reference's `settings.json`.
+fn reference_settings() -> serde_json::Value {
+    let path = reference().join("settings.json");
+    let text = std::fs::read_to_string(&path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    serde_json::from_str(&text).unwrap_or_else(|e| panic!("{}: {e}", path.display()))
 }
 
 #[test]
@@ -126,5 +150,19 @@ fn a_reference_trial_run_again_is_the_same_row() {
             "the reference is stale: regenerate it (firmware/eval-reference/README.md); {s}"
         );
     }
+    // The reference was made under the defaults this run used. The rig's
+    // fingerprint is left out: a new option of the setup changes it and no
+    // row (the rows above are what checks those).
+    assert_eq!(c["settings"]["before_files"], 1, "{c}");
+    let differ: Vec<&serde_json::Value> = c["settings"]["differ"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|d| d["key"] != "rig_id")
+        .collect();
+    assert!(
+        differ.is_empty(),
+        "the reference's settings.json differs from the defaults: {differ:?}"
+    );
     let _ = std::fs::remove_dir_all(&out);
 }

@@ -7,7 +7,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail};
 use clap::Args;
-use gazegrasp_firmware::compare::{Group, Pairing, compare_by, comparison_md};
+use gazegrasp_firmware::compare::{
+    Group, Pairing, compare_by, comparison_md, settings_delta, settings_md,
+};
 use gazegrasp_firmware::eval::read_trials_csv;
 
 /// Arguments of `gazegrasp compare`.
@@ -90,6 +92,42 @@ pub fn load_groups(paths: &[PathBuf]) -> Result<Vec<Group>> {
     Ok(out)
 }
 
+/// The `settings.json` files that `paths` stand for: each `trials.csv`'s
+/// own directory's, or else the one above it (`eval --seeds` writes one
+/// for all its `seed-S/`), each file once, parsed.
+pub fn load_settings(paths: &[PathBuf]) -> Result<Vec<serde_json::Value>> {
+    let mut seen: Vec<PathBuf> = Vec::new();
+    let mut out = Vec::new();
+    for p in paths {
+        for f in trials_files(p)? {
+            let Some(dir) = f.parent() else { continue };
+            let found = [Some(dir), dir.parent()]
+                .into_iter()
+                .flatten()
+                .map(|d| d.join("settings.json"))
+                .find(|s| s.is_file());
+            let Some(file) = found else { continue };
+            let canonical = file.canonicalize().unwrap_or_else(|_| file.clone());
+            if seen.contains(&canonical) {
+                continue;
+            }
+            seen.push(canonical);
+            let text = std::fs::read_to_string(&file)
+                .with_context(|| format!("reading {}", file.display()))?;
+            let v: serde_json::Value = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a settings file", file.display()))?;
+            if !v.is_object() {
+                bail!(
+                    "{}: not a settings file (not a JSON object)",
+                    file.display()
+                );
+            }
+            out.push(v);
+        }
+    }
+    Ok(out)
+}
+
 /// Runs `gazegrasp compare`.
 pub fn run(a: &CompareArgs) -> Result<()> {
     let before = load_groups(&a.before).context("the before side")?;
@@ -100,10 +138,22 @@ pub fn run(a: &CompareArgs) -> Result<()> {
         Pairing::Settings
     };
     let c = compare_by(&before, &after, by)?;
+    let settings = settings_delta(
+        &load_settings(&a.before).context("the before side")?,
+        &load_settings(&a.after).context("the after side")?,
+    );
     if a.json {
-        outln!("{}", serde_json::to_string(&c)?);
+        let mut v = serde_json::to_value(&c)?;
+        if let Some(m) = v.as_object_mut() {
+            m.insert("settings".into(), serde_json::to_value(&settings)?);
+        }
+        outln!("{}", serde_json::to_string(&v)?);
     } else {
-        outln!("{}", comparison_md(&c, a.list).trim_end());
+        outln!(
+            "{}\n\n{}",
+            comparison_md(&c, a.list).trim_end(),
+            settings_md(&settings).trim_end()
+        );
     }
     Ok(())
 }
@@ -178,6 +228,38 @@ mod tests {
         };
         assert!(run(&args(false)).is_err(), "α differs: nothing pairs");
         assert!(run(&args(true)).is_ok());
+        let _ = std::fs::remove_dir_all(&d);
+    }
+
+    #[test]
+    fn settings_are_found_beside_or_above_each_trials_file_and_read_once() {
+        let d = scratch("settings");
+        for s in [1, 2] {
+            let sub = d.join(format!("seed-{s}"));
+            std::fs::create_dir_all(&sub).unwrap();
+            std::fs::write(sub.join("trials.csv"), CSV.replace("SEED", &s.to_string())).unwrap();
+        }
+        // No settings file anywhere: nothing, and no error.
+        assert!(load_settings(std::slice::from_ref(&d)).unwrap().is_empty());
+        // One above the seeds serves them all, once.
+        std::fs::write(d.join("settings.json"), r#"{"shadows": false}"#).unwrap();
+        let all =
+            load_settings(&[d.clone(), d.join("seed-2"), d.join("seed-1/trials.csv")]).unwrap();
+        assert_eq!(all.len(), 1);
+        // A seed's own file comes before the one above it.
+        std::fs::write(d.join("seed-2/settings.json"), r#"{"shadows": true}"#).unwrap();
+        let two = load_settings(&[d.join("seed-2")]).unwrap();
+        assert_eq!(two, [serde_json::json!({"shadows": true})]);
+        assert_eq!(load_settings(std::slice::from_ref(&d)).unwrap().len(), 2);
+        // A malformed one is named.
+        std::fs::write(d.join("settings.json"), "[1, 2]").unwrap();
+        let e = format!("{:#}", load_settings(&[d.join("seed-1")]).unwrap_err());
+        assert!(
+            e.contains("settings.json") && e.contains("not a settings file"),
+            "{e}"
+        );
+        std::fs::write(d.join("settings.json"), "{").unwrap();
+        assert!(load_settings(&[d.join("seed-1")]).is_err());
         let _ = std::fs::remove_dir_all(&d);
     }
 }
