@@ -19,7 +19,7 @@ use gazegrasp_core::grasp::{
     Candidate, Demonstration, GraspModel, GraspPlan, GraspType, LearnConfig, Planner,
     PlannerConfig, QueryKernel,
 };
-use gazegrasp_core::hand::{LinkId, Waypoint};
+use gazegrasp_core::hand::Waypoint;
 use gazegrasp_core::math::Vec3;
 use gazegrasp_core::math::{Pose, pose_is_finite};
 use gazegrasp_core::nbv::grid::{Cell, ZEntry};
@@ -36,7 +36,7 @@ use gazegrasp_sim::camera::CarmineConfig;
 use gazegrasp_sim::camera_device::SimDepthCamera;
 use gazegrasp_sim::faults::{FaultPlan, FaultyArm, FaultyCamera, FaultyHand, Injected};
 use gazegrasp_sim::hand_device::SimHand;
-use gazegrasp_sim::judge::{Judge, JudgeConfig, JudgeWorld, Judgement};
+use gazegrasp_sim::judge::{Judge, JudgeConfig, Judgement};
 use gazegrasp_sim::scene::{PoseJitter, Scene};
 use gazegrasp_sim::threads::Threads;
 
@@ -1284,31 +1284,11 @@ impl<O: TrialObserver> Trial<'_, '_, SimDevices<'_, O>> {
 }
 
 /// The judge's verdict on `plan` against the object of `scene` nearest to the
-/// planned contacts.
+/// planned contacts, the scene's other objects in the way
+/// ([`gazegrasp_sim::judge::judge_in_scene`]).
 pub fn judge(scene: &Scene, plan: &GraspPlan) -> anyhow::Result<Judgement> {
-    let centre = if plan.contacts.is_empty() {
-        plan.candidate.world_from_hand.translation.vector
-    } else {
-        plan.contacts.iter().map(|c| c.p).sum::<Vec3>() / plan.contacts.len() as f32
-    };
-    let obj = scene
-        .objects
-        .iter()
-        .min_by(|a, b| {
-            let da = (a.world_aabb().center() - centre).norm();
-            let db = (b.world_aabb().center() - centre).norm();
-            da.total_cmp(&db)
-        })
-        .ok_or_else(|| anyhow!("the scene has no object"))?;
-    let world = JudgeWorld {
-        object: obj.mesh.as_ref(),
-        world_from_object: *obj.pose(),
-        mass: obj.mass_kg,
-        com: obj.pose() * obj.com,
-        table_z: scene.table.as_ref().map(|t| t.height),
-    };
-    let planned: Vec<LinkId> = plan.finger_normals.iter().map(|p| p.link).collect();
-    Ok(Judge::new(JudgeConfig::default()).judge(&plan.trajectory, &world, &planned))
+    gazegrasp_sim::judge::judge_in_scene(&Judge::new(JudgeConfig::default()), scene, plan)
+        .ok_or_else(|| anyhow!("the scene has no object"))
 }
 
 #[cfg(test)]

@@ -53,6 +53,7 @@ impl TrainingObject {
             mass: self.mass,
             com: Point3::from(self.world_from_object.translation.vector),
             table_z: Some(0.0),
+            others: &[],
         }
     }
 }

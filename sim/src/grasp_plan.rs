@@ -3,7 +3,7 @@
 //! plan-then-judge run (what `gazegrasp grasp` and the evaluation tests do).
 
 use crate::capture::{CaptureError, capture_view};
-use crate::judge::{Judge, JudgeWorld, Judgement};
+use crate::judge::{Judge, Judgement};
 use crate::scene::Scene;
 use gazegrasp_core::grasp::hold::HoldTarget;
 use gazegrasp_core::grasp::{
@@ -11,7 +11,7 @@ use gazegrasp_core::grasp::{
     OCCUPANCY_WORDS, PlanStats, Plane, Planner, PlannerConfig, PlannerWorkspace, QueryKernel,
 };
 use gazegrasp_core::hand::{LINKS, LinkId};
-use gazegrasp_core::math::{Aabb, Point3, Vec3};
+use gazegrasp_core::math::{Aabb, Vec3};
 use gazegrasp_core::perception::{
     BackprojectConfig, CloudPoint, FeatureConfig, IndexEntry, Label, ObjectCloud, PerceptionConfig,
     Scan, SegmentConfig, SpatialIndex, ViewId, compute_features, features::build_feature_index,
@@ -238,18 +238,10 @@ pub fn plan(
     })
 }
 
-/// Judges a grasp plan against the scene's first object and its table.
+/// Judges a grasp plan in the scene: against the object nearest its
+/// contacts, the other objects in the way ([`crate::judge::judge_in_scene`]).
 pub fn judge_plan(scene: &Scene, plan: &GraspPlan) -> Option<Judgement> {
-    let obj = scene.objects.first()?;
-    let world = JudgeWorld {
-        object: obj.mesh.as_ref(),
-        world_from_object: *obj.pose(),
-        mass: obj.mass_kg,
-        com: obj.pose() * Point3::from(obj.com.coords),
-        table_z: scene.table.map(|t| t.height),
-    };
-    let planned: Vec<_> = plan.finger_normals.iter().map(|p| p.link).collect();
-    Some(Judge::default().judge(&plan.trajectory, &world, &planned))
+    crate::judge::judge_in_scene(&Judge::default(), scene, plan)
 }
 
 /// The judge's verdicts on a whole ranking, best first.

@@ -3,13 +3,15 @@
 //!
 //! 1. **Approach.** The hand's collision boxes are swept along τ up to and
 //!    including the first waypoint of the closure (fingers still open), with
-//!    sub-steps between waypoints. Any box touching the object mesh or dipping
-//!    under the table top is an unexpected collision (the paper's failure mode of
-//!    Figs. 2 and 6); the verdict names the link and the waypoint.
+//!    sub-steps between waypoints. Any box touching the object mesh, another
+//!    object of the scene ([`JudgeWorld::others`]) or dipping under the table
+//!    top is an unexpected collision (the paper's failure mode of Figs. 2 and
+//!    6); the verdict names the link, the waypoint and what it hit.
 //! 2. **Closure.** From the open configuration at the final pose, each finger
 //!    closes along the straight joint-space line through its planned grasp
 //!    configuration, and on to the joint limits, until one of its links touches
-//!    the true mesh (or the table); the touch is found by bisection. With
+//!    the true mesh (or the table, or another object); the touch is found by
+//!    bisection. With
 //!    [`JudgeConfig::wrap`] (off by default) a finger stopped by its proximal
 //!    link alone closes its middle joint on, as joint impedance control
 //!    would drive it.
@@ -33,6 +35,8 @@
 #![allow(clippy::needless_range_loop)]
 
 use crate::grasp_lp::{LpResult, solve};
+use crate::scene::Scene;
+use gazegrasp_core::grasp::GraspPlan;
 use gazegrasp_core::hand::{
     Finger, HandConfig, HandModel, JOINT_MAX, JOINT_MIN, LINK_BOXES, LinkId, Obb, Trajectory,
 };
@@ -99,6 +103,18 @@ pub struct JudgeWorld<'a> {
     pub com: Point3,
     /// Height of the table top (world z), if there is a table.
     pub table_z: Option<f32>,
+    /// The scene's other objects: solid, not to be touched on the way in,
+    /// and in the fingers' way as they close; not lifted.
+    pub others: &'a [JudgeBody<'a>],
+}
+
+/// A body of the scene other than the object being grasped.
+#[derive(Clone, Copy)]
+pub struct JudgeBody<'a> {
+    /// Its true shape, in its own frame.
+    pub shape: &'a dyn Shape,
+    /// Where it is.
+    pub world_from_body: Pose,
 }
 
 /// What an unexpected collision hit.
@@ -108,6 +124,8 @@ pub enum Obstacle {
     Object,
     /// The table.
     Table,
+    /// Another object of the scene (its index in [`JudgeWorld::others`]).
+    Other(usize),
 }
 
 /// The judge's verdict.
@@ -260,6 +278,14 @@ impl Judge {
         query::intersection_test(&iso, &cub, &w.world_from_object, w.object).unwrap_or(false)
     }
 
+    /// The first of the other objects `b` touches.
+    fn touches_other(&self, w: &JudgeWorld<'_>, b: &Obb) -> Option<usize> {
+        let (iso, cub) = obb_iso(b);
+        w.others.iter().position(|o| {
+            query::intersection_test(&iso, &cub, &o.world_from_body, o.shape).unwrap_or(false)
+        })
+    }
+
     fn touches_table(&self, w: &JudgeWorld<'_>, b: &Obb) -> bool {
         match w.table_z {
             Some(z) => b.below_plane(&Vec3::z(), z, 0.0),
@@ -305,7 +331,7 @@ impl Judge {
                     } else if self.touches_table(world, b) {
                         Some(Obstacle::Table)
                     } else {
-                        None
+                        self.touches_other(world, b).map(Obstacle::Other)
                     };
                     if let Some(with) = with {
                         let v = Verdict::Collision {
@@ -314,8 +340,9 @@ impl Judge {
                             with,
                         };
                         let what = match with {
-                            Obstacle::Object => "the object",
-                            Obstacle::Table => "the table",
+                            Obstacle::Object => "the object".to_string(),
+                            Obstacle::Table => "the table".to_string(),
+                            Obstacle::Other(k) => format!("another object (#{k})"),
                         };
                         return self.fail(
                             v,
@@ -449,7 +476,11 @@ impl Judge {
             c.q[i] = q;
             self.hand.finger_boxes(pose, &c, f)
         };
-        let hits = |b: &Obb| self.touches_object(world, b) || self.touches_table(world, b);
+        let hits = |b: &Obb| {
+            self.touches_object(world, b)
+                || self.touches_table(world, b)
+                || self.touches_other(world, b).is_some()
+        };
         let touching = |q: [f32; 3]| -> [bool; 3] { boxes_at(q).map(|b| hits(&b)) };
         let blocked = |s: f32| -> bool { boxes_at(at(s)).iter().any(hits) };
         // Longest useful travel: until every joint stops at a limit.
@@ -785,6 +816,55 @@ pub fn epsilon_estimate(ws: &[[f64; 6]]) -> f32 {
     best as f32
 }
 
+/// The index of the object of `scene` whose box centre is nearest `p`
+/// (`None` when the scene has no object).
+pub fn nearest_object(scene: &Scene, p: &Vec3) -> Option<usize> {
+    scene
+        .objects
+        .iter()
+        .enumerate()
+        .min_by(|(_, a), (_, b)| {
+            let da = (a.world_aabb().center() - p).norm();
+            let db = (b.world_aabb().center() - p).norm();
+            da.total_cmp(&db)
+        })
+        .map(|(i, _)| i)
+}
+
+/// Judges `plan` in `scene`: the object grasped is the one nearest the
+/// planned contacts (the hand, when there are none), the scene's other
+/// objects are obstacles, and its table is the table. `None` when the
+/// scene has no object.
+pub fn judge_in_scene(judge: &Judge, scene: &Scene, plan: &GraspPlan) -> Option<Judgement> {
+    let centre = if plan.contacts.is_empty() {
+        plan.candidate.world_from_hand.translation.vector
+    } else {
+        plan.contacts.iter().map(|c| c.p).sum::<Vec3>() / plan.contacts.len() as f32
+    };
+    let target = nearest_object(scene, &centre)?;
+    let obj = scene.objects.get(target)?;
+    let others: Vec<JudgeBody<'_>> = scene
+        .objects
+        .iter()
+        .enumerate()
+        .filter(|(i, _)| *i != target)
+        .map(|(_, o)| JudgeBody {
+            shape: o.mesh.as_ref(),
+            world_from_body: *o.pose(),
+        })
+        .collect();
+    let world = JudgeWorld {
+        object: obj.mesh.as_ref(),
+        world_from_object: *obj.pose(),
+        mass: obj.mass_kg,
+        com: obj.pose() * obj.com,
+        table_z: scene.table.as_ref().map(|t| t.height),
+        others: &others,
+    };
+    let planned: Vec<LinkId> = plan.finger_normals.iter().map(|p| p.link).collect();
+    Some(judge.judge(&plan.trajectory, &world, &planned))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -835,6 +915,7 @@ mod tests {
             mass: 0.1,
             com: Point3::from(b.center),
             table_z: None,
+            others: &[],
         };
         let fin = judge.close(&world, &pose, &open, &target);
         let mut at = open;
@@ -948,6 +1029,162 @@ mod tests {
         );
     }
 
+    #[test]
+    fn another_object_on_the_approach_is_a_collision_and_blocks_a_closing_finger() {
+        // A 2 cm cube where the palm passes early on the pinch's approach,
+        // far above the grasped box: the palm hits it.
+        let obj = training_object(GraspType::Pinch);
+        let traj = demo_trajectory(GraspType::Pinch);
+        let judge = Judge::default();
+        let palm = LINK_BOXES
+            .iter()
+            .position(|lb| lb.link == LinkId::PALM)
+            .unwrap();
+        let w1 = traj.sample(1.0).unwrap();
+        let at = judge.hand.collision_boxes(&w1.world_from_hand, &w1.config)[palm].center;
+        let cube = Cuboid::new(Vec3::repeat(0.01));
+        let others = [JudgeBody {
+            shape: &cube,
+            world_from_body: Pose::translation(at.x, at.y, at.z),
+        }];
+        let world = JudgeWorld {
+            others: &others,
+            ..obj.world()
+        };
+        let j = judge.judge(&traj, &world, &[]);
+        match j.verdict {
+            Verdict::Collision { with, waypoint, .. } => {
+                assert_eq!(with, Obstacle::Other(0));
+                assert!(waypoint <= 1, "{waypoint}");
+                assert!(j.reason.contains("another object"), "{}", j.reason);
+            }
+            other => panic!(
+                "expected a collision with the cube, got {other:?}: {}",
+                j.reason
+            ),
+        }
+        // Moved aside, the cube is nothing to the grasp.
+        let aside = [JudgeBody {
+            shape: &cube,
+            world_from_body: Pose::translation(0.5, 0.5, 0.0),
+        }];
+        let clear = JudgeWorld {
+            others: &aside,
+            ..obj.world()
+        };
+        assert_eq!(judge.judge(&traj, &clear, &[]).verdict, Verdict::Success);
+
+        // A closing finger stops on another object as on the grasped one.
+        let pose = Pose::identity();
+        let open = HandConfig::OPEN;
+        let mut target = HandConfig::OPEN;
+        target.q[Finger::Index.index()] = [0.0, 1.0, 1.0];
+        let mid = HandConfig::lerp(&open, &target, 0.5);
+        let b = judge.hand.finger_boxes(&pose, &mid, Finger::Index)[2];
+        let (iso, _) = obb_iso(&b);
+        let block = Cuboid::new(Vec3::repeat(0.003));
+        let far = Ball::new(0.01);
+        let blocked = [JudgeBody {
+            shape: &block,
+            world_from_body: iso,
+        }];
+        let mut world = JudgeWorld {
+            object: &far,
+            world_from_object: Pose::translation(1.0, 1.0, 1.0),
+            mass: 0.1,
+            com: Point3::new(1.0, 1.0, 1.0),
+            table_z: None,
+            others: &[],
+        };
+        let free = judge.close(&world, &pose, &open, &target).q[Finger::Index.index()];
+        world.others = &blocked;
+        let stop = judge.close(&world, &pose, &open, &target).q[Finger::Index.index()];
+        assert!(
+            free[1] >= 1.0 - 1e-5,
+            "nothing in the way: closes to or past q, {free:?}"
+        );
+        assert!(stop[1] < 0.5, "stopped by the block half way: {stop:?}");
+    }
+
+    #[test]
+    fn in_a_scene_the_object_nearest_the_contacts_is_grasped_and_the_rest_are_obstacles() {
+        use crate::mesh::cuboid;
+        use crate::scene::SceneObject;
+        use gazegrasp_core::grasp::{Candidate, Contact};
+        let obj = training_object(GraspType::Pinch);
+        let traj = demo_trajectory(GraspType::Pinch);
+        let judge = Judge::default();
+        let h = crate::demo::PINCH_BOX_HALF;
+        let target =
+            SceneObject::from_mesh("box", &cuboid(-h, h), obj.world_from_object, obj.mass).unwrap();
+        let palm = LINK_BOXES
+            .iter()
+            .position(|lb| lb.link == LinkId::PALM)
+            .unwrap();
+        let w1 = traj.sample(1.0).unwrap();
+        let at = judge.hand.collision_boxes(&w1.world_from_hand, &w1.config)[palm].center;
+        let c = Vec3::repeat(0.01);
+        let cube = |p: Vec3| {
+            SceneObject::from_mesh(
+                "cube",
+                &cuboid(-c, c),
+                Pose::translation(p.x, p.y, p.z),
+                0.05,
+            )
+            .unwrap()
+        };
+        let last = traj.waypoints().last().unwrap();
+        let plan = GraspPlan {
+            candidate: Candidate {
+                world_from_hand: last.world_from_hand,
+                config: last.config,
+                ..Candidate::ZERO
+            },
+            trajectory: traj.clone(),
+            contacts: heapless::Vec::from_slice(&[Contact {
+                weight: 1.0,
+                p: obj.world_from_object.translation.vector,
+                n: Vec3::z(),
+                link: LinkId::PALM,
+            }])
+            .unwrap(),
+            finger_normals: heapless::Vec::new(),
+        };
+        // The cube listed first, on the palm's way: the box is still the
+        // object grasped, and the cube, object 0 of the others, is hit.
+        let mut scene = Scene::new("two");
+        scene.add(cube(at));
+        scene.add(target.clone());
+        assert_eq!(nearest_object(&scene, &plan.contacts[0].p), Some(1));
+        let j = judge_in_scene(&judge, &scene, &plan).unwrap();
+        assert!(
+            matches!(
+                j.verdict,
+                Verdict::Collision {
+                    with: Obstacle::Other(0),
+                    ..
+                }
+            ),
+            "{:?}: {}",
+            j.verdict,
+            j.reason
+        );
+        // Aside, the cube changes nothing: the same judgement as the box's
+        // alone.
+        let mut aside = Scene::new("aside");
+        aside.add(target.clone());
+        aside.add(cube(Vec3::new(0.4, 0.4, 0.01)));
+        let alone = judge.judge(&traj, &obj.world(), &[]);
+        let j = judge_in_scene(&judge, &aside, &plan).unwrap();
+        assert_eq!(j.verdict, Verdict::Success, "{}", j.reason);
+        assert_eq!(j.verdict, alone.verdict);
+        assert_eq!(
+            Judge::contact_links(&j.contacts),
+            Judge::contact_links(&alone.contacts)
+        );
+        assert!(judge_in_scene(&judge, &Scene::new("empty"), &plan).is_none());
+    }
+
     fn sphere_world(ball: &Ball) -> JudgeWorld<'_> {
         JudgeWorld {
             object: ball,
@@ -955,6 +1192,7 @@ mod tests {
             mass: 0.2,
             com: Point3::new(0.0, 0.0, 0.1),
             table_z: None,
+            others: &[],
         }
     }
 
@@ -1014,6 +1252,7 @@ mod tests {
             mass: 0.1,
             com: Point3::new(low.x, low.y, low.z - 0.05),
             table_z: None,
+            others: &[],
         };
         let cs = judge.contacts(&world, &pose, &cfg);
         assert!(!cs.is_empty(), "the lowest corner touches");

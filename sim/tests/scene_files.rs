@@ -117,3 +117,53 @@ fn malformed_scene_files_are_rejected_with_the_right_message() {
     assert_eq!(e.kind, SceneFileErrorKind::Io);
     let _ = std::fs::remove_dir_all(&d);
 }
+
+#[test]
+fn clutter_scenes_keep_their_objects_apart_under_any_trial_jitter() {
+    use gazegrasp_sim::scene::PoseJitter;
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/clutter");
+    let mut files: Vec<PathBuf> = std::fs::read_dir(&dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 6, "{files:?}");
+    for f in &files {
+        let scene = load_scene_file(f).unwrap_or_else(|e| panic!("{e}"));
+        assert_eq!(scene.objects.len(), 3, "{}", f.display());
+        let mut closest = f32::INFINITY;
+        for seed in 0..100u64 {
+            let mut s = scene.clone();
+            s.randomise_poses(seed, 0, PoseJitter::default());
+            for (i, a) in s.objects.iter().enumerate() {
+                // Inside the segmentation's crop box (±0.25 m about the
+                // workspace centre), so every object reaches Γ.
+                let b = a.world_aabb();
+                assert!(
+                    b.min.x > -0.25 && b.max.x < 0.25 && b.min.y > -0.25 && b.max.y < 0.25,
+                    "{}: {} leaves the crop box at seed {seed}",
+                    f.display(),
+                    a.name
+                );
+                for c in &s.objects[i + 1..] {
+                    let d =
+                        parry3d::query::distance(a.pose(), &*a.mesh, c.pose(), &*c.mesh).unwrap();
+                    closest = closest.min(d);
+                }
+            }
+        }
+        // Apart, with room for nothing to touch at the start, and close
+        // enough to be clutter: some draw brings two within a hand's width.
+        assert!(
+            closest > 0.005,
+            "{}: objects {closest} m apart",
+            f.display()
+        );
+        assert!(
+            closest < 0.08,
+            "{}: never closer than {closest} m",
+            f.display()
+        );
+    }
+}
