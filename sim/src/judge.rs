@@ -816,18 +816,17 @@ pub fn epsilon_estimate(ws: &[[f64; 6]]) -> f32 {
     best as f32
 }
 
-/// The index of the object of `scene` whose box centre is nearest `p`
+/// The index of the object of `scene` whose surface is nearest `p`
 /// (`None` when the scene has no object).
 pub fn nearest_object(scene: &Scene, p: &Vec3) -> Option<usize> {
+    use parry3d::query::PointQuery;
+    let at = Point3::from(*p);
     scene
         .objects
         .iter()
+        .map(|o| o.mesh.distance_to_point(o.pose(), &at, false))
         .enumerate()
-        .min_by(|(_, a), (_, b)| {
-            let da = (a.world_aabb().center() - p).norm();
-            let db = (b.world_aabb().center() - p).norm();
-            da.total_cmp(&db)
-        })
+        .min_by(|(_, a), (_, b)| a.total_cmp(b))
         .map(|(i, _)| i)
 }
 
@@ -1183,6 +1182,23 @@ mod tests {
             Judge::contact_links(&alone.contacts)
         );
         assert!(judge_in_scene(&judge, &Scene::new("empty"), &plan).is_none());
+        // Nearest by surface, not by box centre: a point on a wide slab's
+        // top near its edge is the slab's, though a small cube's centre
+        // beside it is nearer than the slab's.
+        let mut two = Scene::new("slab");
+        let slab = Vec3::new(0.1, 0.1, 0.01);
+        two.add(
+            SceneObject::from_mesh(
+                "slab",
+                &cuboid(-slab, slab),
+                Pose::translation(0.0, 0.0, 0.01),
+                0.5,
+            )
+            .unwrap(),
+        );
+        two.add(cube(Vec3::new(0.13, 0.0, 0.01)));
+        assert_eq!(nearest_object(&two, &Vec3::new(0.09, 0.0, 0.02)), Some(0));
+        assert_eq!(nearest_object(&two, &Vec3::new(0.13, 0.0, 0.025)), Some(1));
     }
 
     fn sphere_world(ball: &Ball) -> JudgeWorld<'_> {
