@@ -11,10 +11,9 @@
 //!    closes along the straight joint-space line through its planned grasp
 //!    configuration, and on to the joint limits, until one of its links touches
 //!    the true mesh (or the table, or another object); the touch is found by
-//!    bisection. With
-//!    [`JudgeConfig::wrap`] (off by default) a finger stopped by its proximal
-//!    link alone closes its middle joint on, as joint impedance control
-//!    would drive it.
+//!    bisection. With [`JudgeConfig::wrap`] (off by default) a finger stopped
+//!    by its proximal link alone closes its middle joint on, as joint
+//!    impedance control would drive it.
 //! 3. **Lift.** Every link (and the palm) within a small tolerance of the mesh
 //!    gives a point contact with Coulomb friction μ (0.5), its cone linearised
 //!    with 8 edges, pushing along the surface's normal there (a box corner
@@ -111,6 +110,8 @@ pub struct JudgeWorld<'a> {
 /// A body of the scene other than the object being grasped.
 #[derive(Clone, Copy)]
 pub struct JudgeBody<'a> {
+    /// Its name, for the verdict's reason.
+    pub name: &'a str,
     /// Its true shape, in its own frame.
     pub shape: &'a dyn Shape,
     /// Where it is.
@@ -124,7 +125,8 @@ pub enum Obstacle {
     Object,
     /// The table.
     Table,
-    /// Another object of the scene (its index in [`JudgeWorld::others`]).
+    /// Another object of the scene (its index in [`JudgeWorld::others`];
+    /// the reason names it).
     Other(usize),
 }
 
@@ -342,7 +344,10 @@ impl Judge {
                         let what = match with {
                             Obstacle::Object => "the object".to_string(),
                             Obstacle::Table => "the table".to_string(),
-                            Obstacle::Other(k) => format!("another object (#{k})"),
+                            Obstacle::Other(k) => match world.others.get(k) {
+                                Some(o) => format!("another object ({})", o.name),
+                                None => "another object".to_string(),
+                            },
                         };
                         return self.fail(
                             v,
@@ -848,6 +853,7 @@ pub fn judge_in_scene(judge: &Judge, scene: &Scene, plan: &GraspPlan) -> Option<
         .enumerate()
         .filter(|(i, _)| *i != target)
         .map(|(_, o)| JudgeBody {
+            name: &o.name,
             shape: o.mesh.as_ref(),
             world_from_body: *o.pose(),
         })
@@ -1043,6 +1049,7 @@ mod tests {
         let at = judge.hand.collision_boxes(&w1.world_from_hand, &w1.config)[palm].center;
         let cube = Cuboid::new(Vec3::repeat(0.01));
         let others = [JudgeBody {
+            name: "cube",
             shape: &cube,
             world_from_body: Pose::translation(at.x, at.y, at.z),
         }];
@@ -1055,7 +1062,7 @@ mod tests {
             Verdict::Collision { with, waypoint, .. } => {
                 assert_eq!(with, Obstacle::Other(0));
                 assert!(waypoint <= 1, "{waypoint}");
-                assert!(j.reason.contains("another object"), "{}", j.reason);
+                assert!(j.reason.contains("another object (cube)"), "{}", j.reason);
             }
             other => panic!(
                 "expected a collision with the cube, got {other:?}: {}",
@@ -1064,6 +1071,7 @@ mod tests {
         }
         // Moved aside, the cube is nothing to the grasp.
         let aside = [JudgeBody {
+            name: "cube",
             shape: &cube,
             world_from_body: Pose::translation(0.5, 0.5, 0.0),
         }];
@@ -1084,6 +1092,7 @@ mod tests {
         let block = Cuboid::new(Vec3::repeat(0.003));
         let far = Ball::new(0.01);
         let blocked = [JudgeBody {
+            name: "block",
             shape: &block,
             world_from_body: iso,
         }];
@@ -1168,6 +1177,7 @@ mod tests {
             j.verdict,
             j.reason
         );
+        assert!(j.reason.contains("another object (cube)"), "{}", j.reason);
         // Aside, the cube changes nothing: the same judgement as the box's
         // alone.
         let mut aside = Scene::new("aside");
