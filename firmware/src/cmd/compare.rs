@@ -92,16 +92,33 @@ pub fn load_groups(paths: &[PathBuf]) -> Result<Vec<Group>> {
     Ok(out)
 }
 
+/// Whether `dir` is one of the sub-directories `eval` writes under the
+/// directory holding the run's `settings.json`: a base seed's (`seed-S/`,
+/// beside `seeds.json`) or an α/β setting's (beside the run's own
+/// `trials.csv`).
+fn in_an_eval_run(dir: &Path) -> bool {
+    let seed_dir = dir
+        .file_name()
+        .and_then(|n| n.to_str())
+        .and_then(|n| n.strip_prefix("seed-"))
+        .is_some_and(|s| s.parse::<u64>().is_ok());
+    let Some(up) = dir.parent() else {
+        return false;
+    };
+    seed_dir || up.join("seeds.json").is_file() || up.join("trials.csv").is_file()
+}
+
 /// The `settings.json` files that `paths` stand for: each `trials.csv`'s
-/// own directory's, or else the one above it (`eval --seeds` writes one
-/// for all its `seed-S/`), each file once, parsed.
+/// own directory's, or else, for a directory `eval` writes under a run's
+/// (`seed-S/`, an α/β setting's), the run's; each file once, parsed.
 pub fn load_settings(paths: &[PathBuf]) -> Result<Vec<serde_json::Value>> {
     let mut seen: Vec<PathBuf> = Vec::new();
     let mut out = Vec::new();
     for p in paths {
         for f in trials_files(p)? {
             let Some(dir) = f.parent() else { continue };
-            let found = [Some(dir), dir.parent()]
+            let above = dir.parent().filter(|_| in_an_eval_run(dir));
+            let found = [Some(dir), above]
                 .into_iter()
                 .flatten()
                 .map(|d| d.join("settings.json"))
@@ -251,6 +268,22 @@ mod tests {
         let two = load_settings(&[d.join("seed-2")]).unwrap();
         assert_eq!(two, [serde_json::json!({"shadows": true})]);
         assert_eq!(load_settings(std::slice::from_ref(&d)).unwrap().len(), 2);
+        // Not above a directory eval did not write there.
+        let stray = d.join("notes");
+        std::fs::create_dir_all(&stray).unwrap();
+        std::fs::write(stray.join("trials.csv"), CSV.replace("SEED", "3")).unwrap();
+        assert!(
+            load_settings(std::slice::from_ref(&stray))
+                .unwrap()
+                .is_empty()
+        );
+        // Beside an eval run's own trials.csv (an α/β setting's), it is.
+        std::fs::write(d.join("trials.csv"), CSV.replace("SEED", "1")).unwrap();
+        assert_eq!(
+            load_settings(std::slice::from_ref(&stray)).unwrap().len(),
+            1
+        );
+        std::fs::remove_file(d.join("trials.csv")).unwrap();
         // A malformed one is named.
         std::fs::write(d.join("settings.json"), "[1, 2]").unwrap();
         let e = format!("{:#}", load_settings(&[d.join("seed-1")]).unwrap_err());
