@@ -43,6 +43,10 @@ pub const fn label_object_index(label: u16) -> Option<usize> {
 /// Stream tag under the trial seed for object pose randomisation.
 pub const STREAM_POSE: u64 = 0x504f_5345; // "POSE"
 
+/// Draws [`Scene::randomise_poses`] makes for one object before it keeps
+/// the object where the scene placed it.
+pub const JITTER_DRAWS: usize = 16;
+
 /// The table: a horizontal rectangle.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Table {
@@ -119,6 +123,19 @@ impl SceneObject {
         };
         o.set_pose(pose);
         Ok(o)
+    }
+
+    /// Whether the surfaces of this object and `other` meet (touch or
+    /// cross; one wholly inside the other is not detected).
+    pub fn meets(&self, other: &SceneObject) -> bool {
+        let (a, b) = (self.world_aabb(), other.world_aabb());
+        let apart = (0..3).any(|k| a.max[k] < b.min[k] || b.max[k] < a.min[k]);
+        if apart {
+            return false;
+        }
+        // A shape pair parry cannot test counts as meeting.
+        parry3d::query::intersection_test(&self.pose, &*self.mesh, &other.pose, &*other.mesh)
+            .unwrap_or(true)
     }
 
     /// Where the object is, `world_from_object`.
@@ -237,16 +254,59 @@ impl Scene {
     /// `±jitter.yaw_rad`) about the vertical through its origin, drawn from
     /// `Prng::derive(seed, &[STREAM_POSE, trial, i])` for object `i`. The same
     /// seed and trial always give the same poses.
+    ///
+    /// In a scene of several objects a draw that would make object `i` meet
+    /// an object placed before it (one it did not meet as placed) is drawn
+    /// again from the same stream, up to [`JITTER_DRAWS`] times. When every
+    /// draw meets one, object `i` goes back to its pose as placed, and so
+    /// does every object it (or one sent back) then meets, so that no two
+    /// objects meet that did not as placed. A scene of one object takes the
+    /// first draw.
     pub fn randomise_poses(&mut self, seed: u64, trial: u64, jitter: PoseJitter) {
-        for (i, o) in self.objects.iter_mut().enumerate() {
+        let placed: Vec<SceneObject> = self.objects.clone();
+        for i in 0..self.objects.len() {
             let mut rng = Prng::derive(seed, &[STREAM_POSE, trial, i as u64]);
-            let r = jitter.radius_m.max(0.0) * rng.next_f32().sqrt();
-            let a = rng.uniform(0.0, core::f32::consts::TAU);
-            let yaw = rng.uniform(-jitter.yaw_rad, jitter.yaw_rad);
-            let shift = Vec3::new(r * a.cos(), r * a.sin(), 0.0);
-            let rot = Rot3::from_axis_angle(&Vec3::z_axis(), yaw);
-            let t = o.pose.translation.vector + shift;
-            o.set_pose(Pose::from_parts(t.into(), rot * o.pose.rotation));
+            let base = placed[i].pose;
+            let mut pose = None;
+            for _ in 0..JITTER_DRAWS {
+                let r = jitter.radius_m.max(0.0) * rng.next_f32().sqrt();
+                let a = rng.uniform(0.0, core::f32::consts::TAU);
+                let yaw = rng.uniform(-jitter.yaw_rad, jitter.yaw_rad);
+                let shift = Vec3::new(r * a.cos(), r * a.sin(), 0.0);
+                let rot = Rot3::from_axis_angle(&Vec3::z_axis(), yaw);
+                let t = base.translation.vector + shift;
+                let candidate = Pose::from_parts(t.into(), rot * base.rotation);
+                self.objects[i].set_pose(candidate);
+                let meets = (0..i).any(|j| {
+                    self.objects[i].meets(&self.objects[j]) && !placed[i].meets(&placed[j])
+                });
+                if !meets {
+                    pose = Some(candidate);
+                    break;
+                }
+            }
+            if let Some(p) = pose {
+                self.objects[i].set_pose(p);
+                continue;
+            }
+            // Back to as placed, with whatever that makes meet: each pass
+            // sends one more object back, and all of them as placed meet
+            // only where they did as placed.
+            self.objects[i].set_pose(base);
+            loop {
+                let clash = (0..=i).find_map(|a| {
+                    (0..a)
+                        .find(|&b| {
+                            self.objects[a].meets(&self.objects[b]) && !placed[a].meets(&placed[b])
+                        })
+                        .map(|b| (a, b))
+                });
+                let Some((a, b)) = clash else { break };
+                for k in [a, b] {
+                    let back = placed[k].pose;
+                    self.objects[k].set_pose(back);
+                }
+            }
         }
     }
 
@@ -378,6 +438,76 @@ mod tests {
             // Still upright: the object's z axis stays vertical.
             assert!((p.rotation * Vec3::z() - Vec3::z()).norm() < 1e-6);
         }
+    }
+
+    #[test]
+    fn jitter_never_makes_objects_meet_that_did_not_as_placed() {
+        // Two 3 cm cubes 5 mm apart: a 2 cm jitter and any yaw would make
+        // them meet on most draws.
+        let h = Vec3::repeat(0.015);
+        let cube = |x: f32| {
+            SceneObject::from_mesh(
+                "cube",
+                &crate::mesh::cuboid(-h, h),
+                Pose::translation(x, 0.0, 0.015),
+                0.05,
+            )
+            .unwrap()
+        };
+        let mut scene = Scene::new("two cubes");
+        scene.add(cube(0.0));
+        scene.add(cube(0.035));
+        assert!(!scene.objects[0].meets(&scene.objects[1]));
+        let mut moved = 0;
+        for seed in 0..40 {
+            let mut s = scene.clone();
+            s.randomise_poses(seed, 0, PoseJitter::default());
+            assert!(!s.objects[0].meets(&s.objects[1]), "seed {seed}");
+            let kept_clear = s.objects[1].pose() != scene.objects[1].pose();
+            moved += kept_clear as u32;
+            // The first object has nothing before it: its first draw, as
+            // in a scene of one, unless the second one sent it back.
+            let mut alone = Scene::new("one");
+            alone.add(cube(0.0));
+            alone.randomise_poses(seed, 0, PoseJitter::default());
+            let first = s.objects[0].pose();
+            if kept_clear {
+                assert_eq!(first, alone.objects[0].pose(), "seed {seed}");
+            } else {
+                assert!(first == alone.objects[0].pose() || first == scene.objects[0].pose());
+            }
+        }
+        assert!(
+            moved > 30,
+            "a draw that keeps clear is found: {moved} of 40"
+        );
+        // Boxes that overlap while the meshes do not: a cube turned 45°
+        // about z beside a corner of another, on the diagonal.
+        let turned = SceneObject::from_mesh(
+            "turned",
+            &crate::mesh::cuboid(-h, h),
+            Pose::from_parts(
+                Vec3::new(0.03, 0.03, 0.015).into(),
+                Rot3::from_axis_angle(&Vec3::z_axis(), core::f32::consts::FRAC_PI_4),
+            ),
+            0.05,
+        )
+        .unwrap();
+        let corner = cube(0.0);
+        let (a, b) = (corner.world_aabb(), turned.world_aabb());
+        assert!((0..3).all(|k| a.max[k] > b.min[k] && b.max[k] > a.min[k]));
+        assert!(!corner.meets(&turned));
+        // Meeting is symmetric and seen through a face.
+        let mut over = Scene::new("overlap");
+        over.add(cube(0.0));
+        over.add(cube(0.02));
+        assert!(over.objects[0].meets(&over.objects[1]));
+        assert!(over.objects[1].meets(&over.objects[0]));
+        // Objects that met as placed are left to meet (stacked objects the
+        // scene file put there): the jitter does not try to part them.
+        let mut s = over.clone();
+        s.randomise_poses(3, 0, PoseJitter::default());
+        assert_ne!(s.objects[1].pose(), over.objects[1].pose());
     }
 
     #[test]
