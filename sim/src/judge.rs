@@ -1034,6 +1034,16 @@ mod tests {
         );
     }
 
+    /// Where the palm box's centre is at `s` along `traj`.
+    fn palm_centre(judge: &Judge, traj: &Trajectory, s: f32) -> Vec3 {
+        let palm = LINK_BOXES
+            .iter()
+            .position(|lb| lb.link == LinkId::PALM)
+            .unwrap();
+        let w = traj.sample(s).unwrap();
+        judge.hand.collision_boxes(&w.world_from_hand, &w.config)[palm].center
+    }
+
     #[test]
     fn another_object_on_the_approach_is_a_collision_and_blocks_a_closing_finger() {
         // A 2 cm cube where the palm passes early on the pinch's approach,
@@ -1041,12 +1051,7 @@ mod tests {
         let obj = training_object(GraspType::Pinch);
         let traj = demo_trajectory(GraspType::Pinch);
         let judge = Judge::default();
-        let palm = LINK_BOXES
-            .iter()
-            .position(|lb| lb.link == LinkId::PALM)
-            .unwrap();
-        let w1 = traj.sample(1.0).unwrap();
-        let at = judge.hand.collision_boxes(&w1.world_from_hand, &w1.config)[palm].center;
+        let at = palm_centre(&judge, &traj, 1.0);
         let cube = Cuboid::new(Vec3::repeat(0.01));
         let others = [JudgeBody {
             name: "cube",
@@ -1125,12 +1130,7 @@ mod tests {
         let h = crate::demo::PINCH_BOX_HALF;
         let target =
             SceneObject::from_mesh("box", &cuboid(-h, h), obj.world_from_object, obj.mass).unwrap();
-        let palm = LINK_BOXES
-            .iter()
-            .position(|lb| lb.link == LinkId::PALM)
-            .unwrap();
-        let w1 = traj.sample(1.0).unwrap();
-        let at = judge.hand.collision_boxes(&w1.world_from_hand, &w1.config)[palm].center;
+        let at = palm_centre(&judge, &traj, 1.0);
         let c = Vec3::repeat(0.01);
         let cube = |p: Vec3| {
             SceneObject::from_mesh(
