@@ -1,6 +1,8 @@
-//! Golden traces: whole trials on three scenes whose trace (every event, with
-//! its simulated time, view, utility and p_collision) must match a committed
-//! file, and which must end `Done` with a grasp the judge accepts.
+//! Golden traces: whole trials on three scenes, and on one clutter scene of
+//! three objects (`sim/scenes/clutter/clutter_a.toml`), whose trace (every
+//! event, with its simulated time, view, utility and p_collision) must match
+//! a committed file, and which must end `Done` with a grasp the judge
+//! accepts.
 //!
 //! The files are `tests/golden/<scene>-<seed>.jsonl`: one JSON trace event a
 //! line, then the verdict. They change only deliberately: after a change that
@@ -17,10 +19,26 @@ use std::path::PathBuf;
 use gazegrasp_core::controller::Phase;
 use gazegrasp_core::grasp::GraspType;
 use gazegrasp_firmware::trial::{TrialReport, TrialSetup, learn_models, run_trial};
-use gazegrasp_sim::scene::builtin_scene;
+use gazegrasp_sim::scene::{Scene, builtin_scene};
+use gazegrasp_sim::scene_file::load_scene_file;
 
 /// The scenes and seeds of the golden trials.
 pub const CASES: [(&str, u64); 3] = [("mug1", 2), ("coke", 1), ("mrmuscle", 3)];
+
+/// The clutter scene and seed of the multi-object golden trial.
+pub const CLUTTER: (&str, u64) = ("clutter_a", 1);
+
+/// A built-in scene, or a clutter scene by its file's name.
+fn scene_named(name: &str) -> Scene {
+    if name.starts_with("clutter_") {
+        let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+            .join("../sim/scenes/clutter")
+            .join(format!("{name}.toml"));
+        load_scene_file(&path).unwrap_or_else(|e| panic!("{e}"))
+    } else {
+        builtin_scene(name).unwrap()
+    }
+}
 
 fn golden_path(scene: &str, seed: u64) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
@@ -62,7 +80,7 @@ fn check_on(scene: &str, seed: u64, threads: usize) {
 /// (`ActiveConfig::every_grasp_type`; the files are blessed with the default).
 fn check_with(scene: &str, seed: u64, threads: usize, every: bool) {
     let models = learn_models(&GraspType::ALL).unwrap();
-    let mut setup = TrialSetup::new(builtin_scene(scene).unwrap(), seed);
+    let mut setup = TrialSetup::new(scene_named(scene), seed);
     setup.threads = threads;
     setup.active.every_grasp_type = every;
     let report = run_trial(&setup, &models, |_| {}).unwrap();
@@ -130,4 +148,17 @@ fn golden_trace_0_on_three_threads() {
 #[test]
 fn golden_trace_1_planning_every_grasp_type() {
     check_with(CASES[1].0, CASES[1].1, 1, true);
+}
+
+/// Three objects close together: Γ holds them all, the judge takes the
+/// others as obstacles, and the jitter keeps them apart.
+#[test]
+fn golden_trace_clutter() {
+    check(CLUTTER.0, CLUTTER.1);
+}
+
+/// The clutter trial, bit for bit, with the planner on two threads.
+#[test]
+fn golden_trace_clutter_on_two_threads() {
+    check_on(CLUTTER.0, CLUTTER.1, 2);
 }
