@@ -263,11 +263,22 @@ impl Scene {
     /// objects meet that did not as placed. A scene of one object takes the
     /// first draw.
     pub fn randomise_poses(&mut self, seed: u64, trial: u64, jitter: PoseJitter) {
-        let placed: Vec<SceneObject> = self.objects.clone();
-        for i in 0..self.objects.len() {
+        let n = self.objects.len();
+        let placed: Vec<Pose> = self.objects.iter().map(|o| o.pose).collect();
+        // met[a][b], b < a: the two met as placed (and may go on meeting).
+        let met: Vec<Vec<bool>> = (0..n)
+            .map(|a| {
+                (0..a)
+                    .map(|b| self.objects[a].meets(&self.objects[b]))
+                    .collect()
+            })
+            .collect();
+        let clashes =
+            |objs: &[SceneObject], a: usize, b: usize| !met[a][b] && objs[a].meets(&objs[b]);
+        for i in 0..n {
             let mut rng = Prng::derive(seed, &[STREAM_POSE, trial, i as u64]);
-            let base = placed[i].pose;
-            let mut pose = None;
+            let base = placed[i];
+            let mut clear = false;
             for _ in 0..JITTER_DRAWS {
                 let r = jitter.radius_m.max(0.0) * rng.next_f32().sqrt();
                 let a = rng.uniform(0.0, core::f32::consts::TAU);
@@ -275,37 +286,26 @@ impl Scene {
                 let shift = Vec3::new(r * a.cos(), r * a.sin(), 0.0);
                 let rot = Rot3::from_axis_angle(&Vec3::z_axis(), yaw);
                 let t = base.translation.vector + shift;
-                let candidate = Pose::from_parts(t.into(), rot * base.rotation);
-                self.objects[i].set_pose(candidate);
-                let meets = (0..i).any(|j| {
-                    self.objects[i].meets(&self.objects[j]) && !placed[i].meets(&placed[j])
-                });
-                if !meets {
-                    pose = Some(candidate);
+                self.objects[i].set_pose(Pose::from_parts(t.into(), rot * base.rotation));
+                if !(0..i).any(|j| clashes(&self.objects, i, j)) {
+                    clear = true;
                     break;
                 }
             }
-            if let Some(p) = pose {
-                self.objects[i].set_pose(p);
+            if clear {
                 continue;
             }
             // Back to as placed, with whatever that makes meet: each pass
             // sends one more object back, and all of them as placed meet
             // only where they did as placed.
             self.objects[i].set_pose(base);
-            loop {
-                let clash = (0..=i).find_map(|a| {
-                    (0..a)
-                        .find(|&b| {
-                            self.objects[a].meets(&self.objects[b]) && !placed[a].meets(&placed[b])
-                        })
-                        .map(|b| (a, b))
-                });
-                let Some((a, b)) = clash else { break };
-                for k in [a, b] {
-                    let back = placed[k].pose;
-                    self.objects[k].set_pose(back);
-                }
+            while let Some((a, b)) = (0..=i).find_map(|a| {
+                (0..a)
+                    .find(|&b| clashes(&self.objects, a, b))
+                    .map(|b| (a, b))
+            }) {
+                self.objects[a].set_pose(placed[a]);
+                self.objects[b].set_pose(placed[b]);
             }
         }
     }
